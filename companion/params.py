@@ -1,0 +1,251 @@
+"""Validated, frozen parameters of the coordination law, and their derived geometry.
+
+Everything here is SI: metres, seconds, radians. YAML keys carry their unit in the name
+(``radius_m``, ``omega_max_radps``); degrees appear only in keys that say ``_deg``.
+Loading refuses unknown keys, non-finite or non-positive values and inconsistent sets
+(``R_o < R_l``, ``v_c`` outside ``[v_min, v_max]``) with a :class:`ConfigError` whose
+message names the field and the fix.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping
+
+
+class ConfigError(ValueError):
+    """A configuration value is wrong. ``str()`` is one line: the field, what is wrong, the fix."""
+
+    def __init__(self, field_path: str, problem: str, fix: str = ""):
+        self.field_path = field_path
+        self.problem = problem
+        self.fix = fix
+        text = f"{field_path}: {problem}"
+        if fix:
+            text += f" (fix: {fix})"
+        super().__init__(text)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _number(path: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(path, f"must be a number, got {value!r}", "write a plain number")
+    out = float(value)
+    if not math.isfinite(out):
+        raise ConfigError(path, f"must be finite, got {value!r}", "write a finite number")
+    return out
+
+
+def _positive(path: str, value: Any) -> float:
+    out = _number(path, value)
+    if out <= 0.0:
+        raise ConfigError(path, f"must be > 0, got {value!r}", "use a positive value")
+    return out
+
+
+def _non_negative(path: str, value: Any) -> float:
+    out = _number(path, value)
+    if out < 0.0:
+        raise ConfigError(path, f"must be >= 0, got {value!r}", "use zero or a positive value")
+    return out
+
+
+def check_keys(path: str, data: Any, allowed: set[str], required: set[str] = frozenset()) -> dict:
+    """Refuse a non-mapping, unknown keys and missing required keys, naming the field."""
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(path, f"must be a mapping, got {type(data).__name__}", "write key: value pairs")
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(
+                f"{path}.{key}" if path else str(key),
+                "unknown key",
+                "remove it or use one of: " + ", ".join(sorted(allowed)),
+            )
+    for key in sorted(required):
+        if key not in data:
+            raise ConfigError(f"{path}.{key}" if path else key, "is required", f"add {key}")
+    return dict(data)
+
+
+def _from_mapping(cls, path: str, data: Any, converters: Mapping[str, Any], required: set[str]):
+    """Build a frozen dataclass from YAML, each key passed through its validator."""
+    raw = check_keys(path, data, set(converters), required)
+    kwargs = {key: conv(f"{path}.{key}", raw[key]) for key, conv in converters.items() if key in raw}
+    return cls(**kwargs)
+
+
+# ----------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """Kinematic bounds of eq. (1) and the vehicle's physical radius."""
+
+    v_c_mps: float
+    v_min_mps: float
+    v_max_mps: float
+    omega_max_radps: float
+    r_uav_m: float
+
+    def validate(self, path: str = "airframe") -> "Airframe":
+        if self.v_max_mps <= self.v_min_mps:
+            raise ConfigError(f"{path}.v_max_mps", f"must be > v_min_mps ({self.v_min_mps:g}), got {self.v_max_mps:g}",
+                              "raise v_max_mps or lower v_min_mps")
+        if not self.v_min_mps <= self.v_c_mps <= self.v_max_mps:
+            raise ConfigError(f"{path}.v_c_mps",
+                              f"must lie in [v_min_mps, v_max_mps] = [{self.v_min_mps:g}, {self.v_max_mps:g}], got {self.v_c_mps:g}",
+                              "choose a cruise speed between the bounds")
+        return self
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str = "airframe") -> "Airframe":
+        conv = {f.name: _positive for f in fields(cls)}
+        return _from_mapping(cls, path, data, conv, set(conv)).validate(path)
+
+
+@dataclass(frozen=True)
+class Circle:
+    """The objective circle, in the local East-North frame (metres)."""
+
+    radius_m: float
+    center_m: tuple[float, float] = (0.0, 0.0)
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str = "circle") -> "Circle":
+        def center(p, v):
+            if not isinstance(v, (list, tuple)) or len(v) != 2:
+                raise ConfigError(p, f"must be [east_m, north_m], got {v!r}", "write two numbers in brackets")
+            return (_number(p + "[0]", v[0]), _number(p + "[1]", v[1]))
+
+        out = _from_mapping(cls, path, data, {"center_m": center, "radius_m": _positive}, {"radius_m"})
+        return out
+
+@dataclass(frozen=True)
+class Coordination:
+    """Coordination parameters; ``None`` means 'the paper's default', resolved in :class:`LawParams`.
+
+    Thresholds replace the paper's equalities (its own conclusion asks for it):
+
+    - ``leave_tolerance_rad``: the Leave Point fires once the bearing to the centre minus the
+      heading has come within this of zero (it grows monotonically while loitering clockwise).
+    - ``dp_tolerance_m``: the Decision Point decision is taken this far *before* the exact DP,
+      so a step that jumps past it still loiters outside the circle's safety margin.
+    - ``fcp_tolerance_m``: the Final Approach turn starts this far before the exact FCP.
+    - ``loop_tolerance_rad``: a loiter counts as complete after ``2 pi - loop_tolerance_rad``
+      of turn; the arc of the Final Approach after ``psi - loop_tolerance_rad``.
+    - ``doc_tie_m``: two DOCs within this are equal for the priority rule (then heading decides).
+    - ``block_hysteresis_m``: a corridor counts as free again only once the blocking distance
+      exceeds its threshold by this much, so a jittery peer position cannot make the state chatter.
+    """
+
+    clearance_c: float = 2.0
+    detection_range_m: float | None = None
+    safety_distance_m: float | None = None
+    leave_tolerance_rad: float = 0.02
+    dp_tolerance_m: float = 2.0
+    fcp_tolerance_m: float = 0.5
+    loop_tolerance_rad: float = 0.02
+    doc_tie_m: float = 1.0
+    block_hysteresis_m: float = 5.0
+    k_radial: float = 2.0          # on-circle: dimensionless gain of the radial vector field
+    k_heading_radps: float = 0.5   # on-circle and cruise: heading-error gain, 1/s
+    k_phase_per_s: float = 0.05    # on-circle: speed correction = k_phase_per_s * R_o * phase error (m/s)
+    line_gain_per_m: float = 0.01  # cruise: cross-track error to heading correction, rad per metre
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str = "coordination") -> "Coordination":
+        conv: dict[str, Any] = {f.name: _positive for f in fields(cls)}
+        for name in ("leave_tolerance_rad", "dp_tolerance_m", "fcp_tolerance_m", "loop_tolerance_rad",
+                     "doc_tie_m", "block_hysteresis_m"):
+            conv[name] = _non_negative
+        out = _from_mapping(cls, path, data, conv, set())
+        if out.clearance_c <= 1.0:
+            raise ConfigError(f"{path}.clearance_c", f"must be > 1 (the paper's condition), got {out.clearance_c:g}",
+                              "use 2.0, the paper's conservative value")
+        return out
+
+
+@dataclass(frozen=True)
+class LawParams:
+    """Everything the law needs, validated, with the derived geometry computed once.
+
+    Derived (paper section 3, ALGORITHM.md):
+
+    - ``r_l_m = v_c / omega_max``: loiter radius.
+    - ``d_fcp_m = sqrt(R_o^2 + 2 R_o R_l)``: distance of the Final Cruise Point from the centre.
+    - ``d_dp_m = sqrt((R_o + R_l + s)^2 - R_l^2)``: distance of the Decision Point, ``s`` the
+      safety distance (the paper's ``2 r_uav``).
+    - ``psi_rad = arccos(R_l / (R_o + R_l))``: turn of the Final Approach; ``l_a_m = R_l psi``.
+    - ``arrival_offset_rad = atan(R_l / d_fcp)``: ``alpha_arr - phi``.
+    - ``clearance_rad = (c l_a + s) / R_o``: the arc behind ``alpha_arr`` that must be empty.
+    """
+
+    airframe: Airframe
+    circle: Circle
+    coordination: Coordination
+    r_l_m: float = field(init=False)
+    safety_distance_m: float = field(init=False)
+    detection_range_m: float = field(init=False)
+    d_fcp_m: float = field(init=False)
+    d_dp_m: float = field(init=False)
+    psi_rad: float = field(init=False)
+    l_a_m: float = field(init=False)
+    arrival_offset_rad: float = field(init=False)
+    clearance_rad: float = field(init=False)
+    omega_circle_radps: float = field(init=False)
+
+    def __post_init__(self):
+        a, c, k = self.airframe, self.circle, self.coordination
+        r_l = a.v_c_mps / a.omega_max_radps
+        r_o = c.radius_m
+        if r_o < r_l:
+            raise ConfigError("circle.radius_m",
+                              f"must be >= the loiter radius R_l = v_c/omega_max = {r_l:.1f} m, got {r_o:g}",
+                              f"enlarge the circle to at least {r_l:.1f} m or raise omega_max_radps")
+        s = 2.0 * a.r_uav_m if k.safety_distance_m is None else k.safety_distance_m
+        if s < 2.0 * a.r_uav_m:
+            raise ConfigError("coordination.safety_distance_m",
+                              f"must be >= 2 r_uav = {2 * a.r_uav_m:g} m (contact), got {s:g}",
+                              "use at least twice r_uav_m")
+        det = (4.0 * math.sqrt(2.0) + 2.0) * r_l + s if k.detection_range_m is None else k.detection_range_m
+        d_fcp = math.sqrt(r_o * r_o + 2.0 * r_o * r_l)
+        d_dp = math.sqrt((r_o + r_l + s) ** 2 - r_l * r_l)
+        psi = math.acos(r_l / (r_o + r_l))
+        l_a = r_l * psi
+        put = object.__setattr__
+        put(self, "r_l_m", r_l)
+        put(self, "safety_distance_m", s)
+        put(self, "detection_range_m", det)
+        put(self, "d_fcp_m", d_fcp)
+        put(self, "d_dp_m", d_dp)
+        put(self, "psi_rad", psi)
+        put(self, "l_a_m", l_a)
+        put(self, "arrival_offset_rad", math.atan(r_l / d_fcp))
+        put(self, "clearance_rad", (k.clearance_c * l_a + s) / r_o)
+        put(self, "omega_circle_radps", a.v_c_mps / r_o)
+        if a.v_c_mps / r_o > a.omega_max_radps:  # implied by R_o >= R_l; kept as a guard
+            raise ConfigError("circle.radius_m", "v_c / R_o exceeds omega_max", "enlarge the circle")
+
+    @classmethod
+    def from_dicts(cls, airframe: Any, circle: Any, coordination: Any = None) -> "LawParams":
+        return cls(Airframe.from_dict(airframe), Circle.from_dict(circle), Coordination.from_dict(coordination))
+
+    def describe(self) -> dict[str, float]:
+        """Derived values for reports, in the units their names say."""
+        return {
+            "R_l_m": self.r_l_m,
+            "d_fcp_m": self.d_fcp_m,
+            "d_dp_m": self.d_dp_m,
+            "psi_deg": math.degrees(self.psi_rad),
+            "l_a_m": self.l_a_m,
+            "arrival_offset_deg": math.degrees(self.arrival_offset_rad),
+            "clearance_arc_m": self.clearance_rad * self.circle.radius_m,
+            "clearance_deg": math.degrees(self.clearance_rad),
+            "detection_range_m": self.detection_range_m,
+            "safety_distance_m": self.safety_distance_m,
+            "loiter_period_s": 2 * math.pi / self.airframe.omega_max_radps,
+        }

@@ -1,0 +1,1 @@
+../../companion/data/scenarios/paper_10uav.yaml
