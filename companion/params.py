@@ -134,7 +134,8 @@ class Coordination:
       heading has come within this of zero (it grows monotonically while loitering clockwise).
     - ``dp_tolerance_m``: the Decision Point decision is taken this far *before* the exact DP,
       so a step that jumps past it still loiters outside the circle's safety margin.
-    - ``fcp_tolerance_m``: the Final Approach turn starts this far before the exact FCP.
+    - ``fcp_tolerance_m``: the Final Approach turn starts this far before the exact FCP (0: the
+      half-step lead alone centres it on the FCP).
     - ``loop_tolerance_rad``: a loiter counts as complete after ``2 pi - loop_tolerance_rad``
       of turn; the arc of the Final Approach after ``psi - loop_tolerance_rad``.
     - ``doc_tie_m``: two DOCs within this are equal for the priority rule (then heading decides).
@@ -147,7 +148,7 @@ class Coordination:
     safety_distance_m: float | None = None
     leave_tolerance_rad: float = 0.02
     dp_tolerance_m: float = 2.0
-    fcp_tolerance_m: float = 0.5
+    fcp_tolerance_m: float = 0.0
     loop_tolerance_rad: float = 0.02
     doc_tie_m: float = 1.0
     block_hysteresis_m: float = 5.0

@@ -70,5 +70,5 @@ class Command:
     anchor_x_m: float
     anchor_y_m: float
     slot_rad: float
-    #: True on the tick a transition happened
+    #: True on the tick a transition (or a sub-step with a new reason: FCP, a repeated loop) happened
     transitioned: bool = False

@@ -1,0 +1,369 @@
+"""The per-UAV coordination law: the finite-state machine of the paper's Fig. 6.
+
+``CoordinationLaw(uav_id, params).update(own, peers, t_s) -> Command``. Deterministic and free of
+I/O: no clock (``t_s`` is an input), no simulator, no MAVLink. Its memory (the FSM state and the
+anchors it learnt) lives in :class:`Memory`, which ``snapshot()`` / ``restore()`` copy, so a
+recorded flight can be replayed decision by decision.
+
+States and commands (``v_c`` cruise speed, ``w = omega_max``)::
+
+    INITIAL_LOITER       v_c, -w         (or, when it started too near the circle: fly radially out first)
+    CRUISE               v_c, line-follow the radial line toward the centre (0 in the ideal case)
+    COLLISION_AVOIDANCE  v_c, -w         one full right loiter from where it began, then re-check
+    FINAL_APPROACH       v_c, 0 (line-follow) until the FCP, then -w through psi
+    ON_CIRCLE            track the virtual leader alpha(t): speed from the phase error, turn rate from
+                         a vector field about the circle plus feed-forward v/r
+
+Transitions (each a threshold, never an equality; see ``Coordination`` for the tolerances):
+
+    INITIAL_LOITER -> CRUISE | COLLISION_AVOIDANCE   at the Leave Point (free | corridor blocked)
+    CRUISE -> COLLISION_AVOIDANCE                    corridor blocked (yielding rule)
+    CRUISE -> FINAL_APPROACH | COLLISION_AVOIDANCE   at the Decision Point (clearance free | not)
+    COLLISION_AVOIDANCE -> (same decision as CRUISE)  after each full loop
+    FINAL_APPROACH -> ON_CIRCLE                      after turning psi from the FCP
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+from .geometry import (TWO_PI, corridor_segment, dist_point_segment, in_arc_behind, leave_point,
+                       right_loiter_centre, wrap_2pi, wrap_pi)
+from .params import LawParams
+from .types import Command, Mode, OwnState, PeerState
+
+NAN = float("nan")
+
+#: how far past the Leave Point the heading test still fires (rad); the test value grows
+#: monotonically at about omega_max while loitering, so a step never jumps over this window
+_LEAVE_WINDOW_RAD = 0.5
+
+
+@dataclass
+class Memory:
+    """What the FSM remembers between ticks. Plain data: copy it to snapshot the law."""
+
+    mode: Mode = Mode.INITIAL_LOITER
+    reason: str = "start"
+    started: bool = False
+    exiting: bool = False          # flying out before the initial loiter (started too near the circle)
+    leave_armed: bool = False      # the Leave Point test may fire (set once the heading test is negative)
+    anchor_x: float = NAN          # safety-circle centre / corridor start (see PeerState)
+    anchor_y: float = NAN
+    line_phi: float = NAN          # polar angle of the radial cruise line
+    turned: float = 0.0            # turn accumulated in the current loiter or final-approach arc (rad)
+    last_theta: float = NAN
+    last_t: float = NAN
+    lead_m: float = 0.0            # distance flown since the last tick: thresholds fire one step early
+    ca_cause: str = ""             # "corridor" | "clearance"
+    ca_loops: int = 0              # collision-avoidance loops flown so far (all causes)
+    fa_turning: bool = False       # past the FCP, in the final right turn
+    slot_alpha0: float = NAN       # virtual leader: alpha(t) = slot_alpha0 + omega_c * (t - slot_t0)
+    slot_t0: float = NAN
+    blockers: tuple[int, ...] = ()
+
+
+def priority_key(anchor_x_m: float, anchor_y_m: float, uav_id: int, doc_tie_m: float) -> tuple:
+    """Sort key of the priority rule: smaller key goes first.
+
+    Smaller DOC (distance of the anchor to the centre) first; DOCs in the same ``doc_tie_m``
+    bucket are equal, and then the greater corridor heading in [0, 2 pi) goes first; then the
+    smaller id. A strict total order, so no chain of yields can close on itself (no chain deadlock).
+    """
+    doc = math.hypot(anchor_x_m, anchor_y_m)
+    bucket = math.floor(doc / doc_tie_m) if doc_tie_m > 0.0 else doc
+    heading = wrap_2pi(math.atan2(-anchor_y_m, -anchor_x_m))
+    return (bucket, -heading, uav_id)
+
+
+def visible(own_x_m: float, own_y_m: float, peers: Iterable[PeerState], range_m: float,
+            own_id: int | None = None) -> list[PeerState]:
+    """The peers within detection range (ourselves excluded); the others are not seen."""
+    r2 = range_m * range_m
+    return [p for p in peers
+            if p.uav_id != own_id and (p.x_m - own_x_m) ** 2 + (p.y_m - own_y_m) ** 2 <= r2]
+
+
+class CoordinationLaw:
+    """One UAV's instance of the law. Create one per UAV; call :meth:`update` every guidance tick."""
+
+    def __init__(self, uav_id: int, params: LawParams):
+        self.uav_id = uav_id
+        self.p = params
+        self.m = Memory()
+        a, k = params.airframe, params.coordination
+        self._v_c = a.v_c_mps
+        self._w = a.omega_max_radps
+        self._block_m = 4.0 * params.r_l_m + params.safety_distance_m
+        self._hyst_m = k.block_hysteresis_m
+        # Too near: the initial right loiter would come closer than the safety distance to the circle.
+        self._clear_centre_m = params.circle.radius_m + params.r_l_m + params.safety_distance_m
+
+    # ------------------------------------------------------------------ memory
+
+    def snapshot(self) -> Memory:
+        return copy.copy(self.m)
+
+    def restore(self, memory: Memory) -> None:
+        self.m = copy.copy(memory)
+
+    # ------------------------------------------------------------------ main entry
+
+    def update(self, own: OwnState, peers: Sequence[PeerState], t_s: float) -> Command:
+        """One tick: the state, ``(v, omega)`` within bounds, and what the peers must learn of us."""
+        m = self.m
+        x, y, th = own.x_m, own.y_m, own.theta_rad
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(t_s)):
+            # Never raise in flight: hold the last state, command a gentle loiter.
+            return self._out(self._v_c, -self._w, False)
+        transitioned = False
+        if not m.started:
+            self._start(x, y, th)
+            transitioned = True
+        if math.isfinite(m.last_theta):
+            dth = abs(wrap_pi(th - m.last_theta))
+        else:
+            dth = 0.0
+        m.last_theta = th
+        # Lead: a step of the caller's rate flies this far, so a threshold that must not be
+        # overshot (the Decision Point) fires when the *next* step would cross it.
+        m.lead_m = own.v_mps * (t_s - m.last_t) if math.isfinite(m.last_t) and t_s > m.last_t else 0.0
+        m.last_t = t_s
+
+        mode = m.mode
+        if mode is Mode.INITIAL_LOITER:
+            if m.exiting:
+                return self._fly_out(x, y, th, transitioned)
+            e = wrap_pi(math.atan2(-y, -x) - th)   # bearing to the centre minus heading
+            if not m.leave_armed:
+                if e < -self.p.coordination.leave_tolerance_rad or e > _LEAVE_WINDOW_RAD:
+                    m.leave_armed = True
+            elif -self.p.coordination.leave_tolerance_rad <= e <= _LEAVE_WINDOW_RAD:
+                self._decide(x, y, t_s, peers, "leave point reached")
+                return self._command(x, y, th, t_s, True)
+            return self._out(self._v_c, -self._w, transitioned)
+
+        if mode is Mode.COLLISION_AVOIDANCE:
+            m.turned += dth
+            if m.turned >= TWO_PI - self.p.coordination.loop_tolerance_rad:
+                m.ca_loops += 1
+                m.turned = 0.0
+                self._decide(x, y, t_s, peers, f"loop {m.ca_loops} complete", at_loop_end=True)
+                return self._command(x, y, th, t_s, True)
+            return self._out(self._v_c, -self._w, transitioned)
+
+        if mode is Mode.CRUISE:
+            m.anchor_x, m.anchor_y = x, y
+            before = m.mode
+            self._decide(x, y, t_s, peers, None)
+            return self._command(x, y, th, t_s, transitioned or m.mode is not before)
+
+        if mode is Mode.FINAL_APPROACH:
+            m.anchor_x, m.anchor_y = x, y
+            if not m.fa_turning:
+                if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
+                    m.fa_turning = True
+                    m.turned = 0.0
+                    m.reason = "final cruise point reached: final turn"
+                    transitioned = True
+            else:
+                m.turned += dth
+                if m.turned >= self.p.psi_rad - self.p.coordination.loop_tolerance_rad:
+                    m.mode = Mode.ON_CIRCLE
+                    m.reason = "arrival point reached"
+                    return self._command(x, y, th, t_s, True)
+            return self._command(x, y, th, t_s, transitioned)
+
+        return self._command(x, y, th, t_s, transitioned)  # ON_CIRCLE
+
+    # ------------------------------------------------------------------ transitions
+
+    def _start(self, x: float, y: float, th: float) -> None:
+        m = self.m
+        m.started = True
+        cx, cy = right_loiter_centre(x, y, th, self.p.r_l_m)
+        lp = leave_point(cx, cy, self.p.r_l_m)
+        if lp is None or math.hypot(cx, cy) < self._clear_centre_m:
+            m.exiting = True
+            m.reason = "started too near the circle: flying out"
+            m.anchor_x, m.anchor_y = x, y
+            return
+        self._begin_loiter(x, y, th, lp)
+
+    def _begin_loiter(self, x: float, y: float, th: float, lp: tuple[float, float]) -> None:
+        m = self.m
+        m.exiting = False
+        m.mode = Mode.INITIAL_LOITER
+        m.anchor_x, m.anchor_y = lp
+        e = wrap_pi(math.atan2(-y, -x) - th)
+        tol = self.p.coordination.leave_tolerance_rad
+        # Armed at once unless we start just past the Leave Point (then wait for the next pass).
+        m.leave_armed = not (tol < e <= _LEAVE_WINDOW_RAD)
+        if m.reason.startswith("started too near"):
+            m.reason = "flown out: initial loiter"
+        else:
+            m.reason = "initial loiter"
+
+    def _fly_out(self, x: float, y: float, th: float, transitioned: bool) -> Command:
+        """Turn the shortest way onto the outward radial and fly out until a loiter here is clear."""
+        m = self.m
+        r = math.hypot(x, y)
+        out_heading = math.atan2(y, x) if r > 1e-6 else th
+        err = wrap_pi(out_heading - th)
+        cx, cy = right_loiter_centre(x, y, th, self.p.r_l_m)
+        if abs(err) < 0.05 and math.hypot(cx, cy) >= self._clear_centre_m + self.p.coordination.dp_tolerance_m:
+            lp = leave_point(cx, cy, self.p.r_l_m)
+            if lp is not None:
+                self._begin_loiter(x, y, th, lp)
+                return self._out(self._v_c, -self._w, True)
+        m.anchor_x, m.anchor_y = x, y
+        return self._out(self._v_c, self._clamp_w(self.p.coordination.k_heading_radps * 4.0 * err), transitioned)
+
+    def _decide(self, x: float, y: float, t_s: float, peers: Sequence[PeerState], why: str | None,
+                at_loop_end: bool = False) -> None:
+        """The decision taken at the Leave Point, in CRUISE every tick, and after each loop."""
+        m = self.m
+        seen = visible(x, y, peers, self.p.detection_range_m, self.uav_id)
+        # A UAV already yielding keeps yielding until the blocker is clear by the hysteresis margin.
+        margin = self._hyst_m if (m.mode is Mode.COLLISION_AVOIDANCE and m.ca_cause == "corridor") else 0.0
+        if m.mode is Mode.INITIAL_LOITER or at_loop_end:
+            ax, ay = m.anchor_x, m.anchor_y
+        else:
+            ax, ay = x, y
+        blockers = self.yielding_to(ax, ay, seen, margin)
+        if blockers:
+            self._enter_ca(x, y, "corridor", blockers,
+                           f"{why + ': ' if why else ''}corridor blocked by {', '.join(map(str, blockers))}")
+            return
+        dist = math.hypot(x, y)
+        if dist - m.lead_m <= self.p.d_dp_m + self.p.coordination.dp_tolerance_m:
+            phi = m.line_phi if math.isfinite(m.line_phi) else math.atan2(y, x)
+            alpha_arr = phi + self.p.arrival_offset_rad
+            occupied = self.occupying(alpha_arr, seen)
+            if occupied:
+                self._enter_ca(x, y, "clearance", occupied,
+                               f"decision point: clearance blocked by {', '.join(map(str, occupied))}")
+                return
+            m.mode = Mode.FINAL_APPROACH
+            m.line_phi = phi
+            m.fa_turning = False
+            m.turned = 0.0
+            m.blockers = ()
+            remaining = max(0.0, dist - self.p.d_fcp_m) + self.p.l_a_m
+            m.slot_t0 = t_s + remaining / self._v_c
+            m.slot_alpha0 = alpha_arr
+            m.reason = f"decision point: clearance free, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
+            return
+        if m.mode is not Mode.CRUISE:
+            if not math.isfinite(m.line_phi):   # from the Leave Point; after a loop keep the line
+                m.line_phi = math.atan2(y, x)
+            m.mode = Mode.CRUISE
+            m.blockers = ()
+            m.reason = (why + ": " if why else "") + "corridor free: cruise"
+
+    def _enter_ca(self, x: float, y: float, cause: str, blockers: list[int], reason: str) -> None:
+        m = self.m
+        if m.mode is not Mode.COLLISION_AVOIDANCE:
+            m.anchor_x, m.anchor_y = x, y
+            m.turned = 0.0
+        m.mode = Mode.COLLISION_AVOIDANCE
+        m.ca_cause = cause
+        m.blockers = tuple(blockers)
+        m.reason = reason
+
+    # ------------------------------------------------------------------ the rules
+
+    def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
+        """Ids of the visible peers this UAV must yield to, its corridor starting at ``(ax, ay)``.
+
+        Peer j blocks us when its safety circle meets our corridor; we yield when the block is
+        one-sided (our safety circle is not on j's corridor) or mutual and j has priority.
+        Peers on the circle are the clearance rule's business, not this one's.
+        """
+        d_fcp = self.p.d_fcp_m
+        thr = self._block_m + margin_m
+        mine = corridor_segment(ax, ay, d_fcp)
+        my_key = None
+        out = []
+        for j in seen:
+            if j.mode is Mode.ON_CIRCLE:
+                continue
+            jx, jy = j.anchor_x_m, j.anchor_y_m
+            if not (math.isfinite(jx) and math.isfinite(jy)):
+                continue
+            if dist_point_segment(jx, jy, *mine) >= thr:
+                continue
+            theirs = corridor_segment(jx, jy, d_fcp)
+            if dist_point_segment(ax, ay, *theirs) < thr:
+                if my_key is None:
+                    my_key = priority_key(ax, ay, self.uav_id, self.p.coordination.doc_tie_m)
+                if priority_key(jx, jy, j.uav_id, self.p.coordination.doc_tie_m) > my_key:
+                    continue  # mutual block and we have priority: j yields
+            out.append(j.uav_id)
+        return out
+
+    def occupying(self, alpha_arr: float, seen: Sequence[PeerState]) -> list[int]:
+        """Ids of the peers in the clearance arc ``[alpha_arr - (c l_a + s)/R_o, alpha_arr]``.
+
+        A peer on the circle counts at its polar angle; one committed to its final approach
+        counts at its slot (where it would be had it arrived: ALGORITHM.md's choice, refined).
+        """
+        out = []
+        arc = self.p.clearance_rad
+        for j in seen:
+            if j.mode is Mode.ON_CIRCLE:
+                beta = math.atan2(j.y_m, j.x_m)
+            elif j.mode is Mode.FINAL_APPROACH and math.isfinite(j.slot_rad):
+                beta = j.slot_rad
+            else:
+                continue
+            if in_arc_behind(beta, alpha_arr, arc):
+                out.append(j.uav_id)
+        return out
+
+    # ------------------------------------------------------------------ commands
+
+    def _clamp_w(self, w: float) -> float:
+        return -self._w if w < -self._w else (self._w if w > self._w else w)
+
+    def _slot(self, t_s: float) -> float:
+        m = self.m
+        if not math.isfinite(m.slot_alpha0):
+            return NAN
+        return wrap_pi(m.slot_alpha0 + self.p.omega_circle_radps * (t_s - m.slot_t0))
+
+    def _out(self, v: float, w: float, transitioned: bool, t_s: float = NAN) -> Command:
+        m = self.m
+        return Command(m.mode, v, w, m.reason, m.anchor_x, m.anchor_y,
+                       self._slot(t_s) if math.isfinite(t_s) else NAN, transitioned)
+
+    def _line_follow(self, x: float, y: float, th: float, phi: float) -> float:
+        """Turn rate that holds the radial line of angle ``phi``, flown toward the centre."""
+        k = self.p.coordination
+        e = x * math.sin(phi) - y * math.cos(phi)   # cross-track, positive left of the inbound path
+        desired = phi + math.pi - math.atan(k.line_gain_per_m * e)
+        return self._clamp_w(k.k_heading_radps * wrap_pi(desired - th))
+
+    def _command(self, x: float, y: float, th: float, t_s: float, transitioned: bool) -> Command:
+        m = self.m
+        mode = m.mode
+        if mode is Mode.INITIAL_LOITER or mode is Mode.COLLISION_AVOIDANCE:
+            return self._out(self._v_c, -self._w, transitioned)
+        if mode is Mode.CRUISE:
+            return self._out(self._v_c, self._line_follow(x, y, th, m.line_phi), transitioned)
+        if mode is Mode.FINAL_APPROACH:
+            w = -self._w if m.fa_turning else self._line_follow(x, y, th, m.line_phi)
+            return self._out(self._v_c, w, transitioned, t_s)
+        # ON_CIRCLE: virtual leader with phase (speed) and radial (vector field) feedback
+        a, k = self.p.airframe, self.p.coordination
+        r_o = self.p.circle.radius_m
+        r = math.hypot(x, y)
+        beta = math.atan2(y, x)
+        e_phase = wrap_pi(self._slot(t_s) - beta)
+        v = a.v_c_mps + k.k_phase_per_s * r_o * e_phase
+        v = a.v_min_mps if v < a.v_min_mps else (a.v_max_mps if v > a.v_max_mps else v)
+        desired = beta + math.pi / 2 + math.atan(k.k_radial * (r - r_o) / self.p.r_l_m)
+        w = v / max(r, self.p.r_l_m) + k.k_heading_radps * wrap_pi(desired - th)
+        return self._out(v, self._clamp_w(w), transitioned, t_s)

@@ -1,0 +1,43 @@
+"""Small builders shared by the law's tests."""
+from companion.params import LawParams
+
+PAPER_AIRFRAME = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
+PAPER_CIRCLE = {"center_m": [0.0, 0.0], "radius_m": 1000.0}
+
+
+def paper_params(**coordination) -> LawParams:
+    return LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE, {"clearance_c": 2.0, **coordination})
+
+import math
+
+from companion.law import CoordinationLaw
+from companion.types import Mode, OwnState, PeerState
+
+
+def advance(x, y, th, v, w, dt):
+    """Exact unicycle step (eq. 1) for constant (v, omega)."""
+    if abs(w) > 1e-12:
+        th2 = th + w * dt
+        return x + v / w * (math.sin(th2) - math.sin(th)), y - v / w * (math.cos(th2) - math.cos(th)), th2
+    return x + v * dt * math.cos(th), y + v * dt * math.sin(th), th
+
+
+def fly(law: CoordinationLaw, x, y, th, dt, t_end, peers=lambda t: [], until=None, t0=0.0):
+    """Fly one law alone (peers scripted); returns the list of (t, x, y, th, command)."""
+    out = []
+    t = t0
+    while t <= t_end:
+        c = law.update(OwnState(x, y, th, 10.0), peers(t), t)
+        out.append((t, x, y, th, c))
+        if until is not None and until(c):
+            break
+        x, y, th = advance(x, y, th, c.v_mps, c.omega_radps, dt)
+        t += dt
+    return out
+
+
+def peer(uid, x, y, mode=Mode.CRUISE, theta=None, anchor=None, slot=float("nan")):
+    """A peer as its message would carry it; anchor defaults to its position."""
+    th = math.atan2(-y, -x) if theta is None else theta
+    ax, ay = (x, y) if anchor is None else anchor
+    return PeerState(uid, x, y, th, mode, ax, ay, slot)
