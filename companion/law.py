@@ -54,6 +54,8 @@ class Memory:
     anchor_y: float = NAN
     line_phi: float = NAN          # polar angle of the radial cruise line
     turned: float = 0.0            # turn accumulated in the current loiter or final-approach arc (rad)
+    loiter_cx: float = NAN         # centre of the ground circle flown while loitering / in the final turn
+    loiter_cy: float = NAN
     last_theta: float = NAN
     last_t: float = NAN
     lead_m: float = 0.0            # distance flown since the last tick: thresholds fire one step early
@@ -98,6 +100,7 @@ class CoordinationLaw:
         self._w = a.omega_max_radps
         self._block_m = 4.0 * params.r_l_m + params.safety_distance_m
         self._hyst_m = k.block_hysteresis_m
+        self._own_v = self._v_c
         # Too near: the initial right loiter would come closer than the safety distance to the circle.
         self._clear_centre_m = params.circle.radius_m + params.r_l_m + params.safety_distance_m
 
@@ -118,6 +121,7 @@ class CoordinationLaw:
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(t_s)):
             # Never raise in flight: hold the last state, command a gentle loiter.
             return self._out(self._v_c, -self._w, False)
+        self._own_v = own.v_mps if (math.isfinite(own.v_mps) and own.v_mps > 0.0) else self._v_c
         transitioned = False
         if not m.started:
             self._start(x, y, th)
@@ -149,7 +153,7 @@ class CoordinationLaw:
             m.turned += dth
             if m.turned >= TWO_PI - self.p.coordination.loop_tolerance_rad:
                 m.ca_loops += 1
-                m.turned = 0.0
+                m.turned -= TWO_PI   # a repeated loop continues the same circle: no drift
                 self._decide(x, y, t_s, peers, f"loop {m.ca_loops} complete", at_loop_end=True)
                 return self._command(x, y, th, t_s, True)
             return self._out(self._v_c, -self._w, transitioned)
@@ -166,6 +170,10 @@ class CoordinationLaw:
                 if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
                     m.fa_turning = True
                     m.turned = 0.0
+                    # the final turn's circle: externally tangent to the objective circle
+                    ph, r_l = m.line_phi, self.p.r_l_m
+                    m.loiter_cx = self.p.d_fcp_m * math.cos(ph) - r_l * math.sin(ph)
+                    m.loiter_cy = self.p.d_fcp_m * math.sin(ph) + r_l * math.cos(ph)
                     m.reason = "final cruise point reached: final turn"
                     transitioned = True
             else:
@@ -197,6 +205,7 @@ class CoordinationLaw:
         m.exiting = False
         m.mode = Mode.INITIAL_LOITER
         m.anchor_x, m.anchor_y = lp
+        m.loiter_cx, m.loiter_cy = right_loiter_centre(x, y, th, self.p.r_l_m)
         e = wrap_pi(math.atan2(-y, -x) - th)
         tol = self.p.coordination.leave_tolerance_rad
         # Armed at once unless we start just past the Leave Point (then wait for the next pass).
@@ -232,13 +241,15 @@ class CoordinationLaw:
             ax, ay = m.anchor_x, m.anchor_y
         else:
             ax, ay = x, y
+        # a loop begun at the Decision Point ends there: decide again, whatever the drift
+        at_dp = at_loop_end and m.ca_cause == "clearance"
         blockers = self.yielding_to(ax, ay, seen, margin)
         if blockers:
             self._enter_ca(x, y, "corridor", blockers,
                            f"{why + ': ' if why else ''}corridor blocked by {', '.join(map(str, blockers))}")
             return
         dist = math.hypot(x, y)
-        if dist - m.lead_m <= self.p.d_dp_m + self.p.coordination.dp_tolerance_m:
+        if at_dp or dist - m.lead_m <= self.p.d_dp_m + self.p.coordination.dp_tolerance_m:
             phi = m.line_phi if math.isfinite(m.line_phi) else math.atan2(y, x)
             alpha_arr = phi + self.p.arrival_offset_rad
             occupied = self.occupying(alpha_arr, seen)
@@ -265,9 +276,13 @@ class CoordinationLaw:
 
     def _enter_ca(self, x: float, y: float, cause: str, blockers: list[int], reason: str) -> None:
         m = self.m
-        if m.mode is not Mode.COLLISION_AVOIDANCE:
+        if m.mode is Mode.INITIAL_LOITER:
+            m.turned = 0.0          # the initial loiter circle goes on, from the Leave Point
+        elif m.mode is not Mode.COLLISION_AVOIDANCE:
             m.anchor_x, m.anchor_y = x, y
             m.turned = 0.0
+            th = m.last_theta
+            m.loiter_cx, m.loiter_cy = right_loiter_centre(x, y, th, self.p.r_l_m)
         m.mode = Mode.COLLISION_AVOIDANCE
         m.ca_cause = cause
         m.blockers = tuple(blockers)
@@ -346,15 +361,33 @@ class CoordinationLaw:
         desired = phi + math.pi - math.atan(k.line_gain_per_m * e)
         return self._clamp_w(k.k_heading_radps * wrap_pi(desired - th))
 
+    def _loiter(self, x: float, y: float, th: float, v: float) -> float:
+        """Turn rate that flies the clockwise ground circle of radius R_l about the loiter centre.
+
+        Feed-forward ``-v/R_l`` (``v`` the ground speed: in wind it varies round the circle, and
+        ``R_l`` is sized for the design wind) plus a vector field on the radial error. In the
+        paper's ideal case this is exactly ``-omega_max``.
+        """
+        m = self.m
+        r_l = self.p.r_l_m
+        dx, dy = x - m.loiter_cx, y - m.loiter_cy
+        r = math.hypot(dx, dy)
+        if not math.isfinite(r) or r < 1e-6:
+            return -self._w
+        k = self.p.coordination
+        desired = math.atan2(dy, dx) - math.pi / 2 - math.atan(k.k_radial * (r - r_l) / r_l)
+        return self._clamp_w(-v / r_l + k.k_heading_radps * wrap_pi(desired - th))
+
     def _command(self, x: float, y: float, th: float, t_s: float, transitioned: bool) -> Command:
         m = self.m
+        v = self._own_v
         mode = m.mode
         if mode is Mode.INITIAL_LOITER or mode is Mode.COLLISION_AVOIDANCE:
-            return self._out(self._v_c, -self._w, transitioned)
+            return self._out(self._v_c, self._loiter(x, y, th, v), transitioned)
         if mode is Mode.CRUISE:
             return self._out(self._v_c, self._line_follow(x, y, th, m.line_phi), transitioned)
         if mode is Mode.FINAL_APPROACH:
-            w = -self._w if m.fa_turning else self._line_follow(x, y, th, m.line_phi)
+            w = self._loiter(x, y, th, v) if m.fa_turning else self._line_follow(x, y, th, m.line_phi)
             return self._out(self._v_c, w, transitioned, t_s)
         # ON_CIRCLE: virtual leader with phase (speed) and radial (vector field) feedback
         a, k = self.p.airframe, self.p.coordination

@@ -156,12 +156,15 @@ class Coordination:
     k_heading_radps: float = 0.5   # on-circle and cruise: heading-error gain, 1/s
     k_phase_per_s: float = 0.05    # on-circle: speed correction = k_phase_per_s * R_o * phase error (m/s)
     line_gain_per_m: float = 0.01  # cruise: cross-track error to heading correction, rad per metre
+    #: wind the loiters are sized for: R_l = (v_c + W) / omega_max, so a ground-referenced loiter
+    #: stays within omega_max downwind (0 = the paper's R_l = v_c / omega_max)
+    design_wind_mps: float = 0.0
 
     @classmethod
     def from_dict(cls, data: Any, path: str = "coordination") -> "Coordination":
         conv: dict[str, Any] = {f.name: _positive for f in fields(cls)}
         for name in ("leave_tolerance_rad", "dp_tolerance_m", "fcp_tolerance_m", "loop_tolerance_rad",
-                     "doc_tie_m", "block_hysteresis_m"):
+                     "doc_tie_m", "block_hysteresis_m", "design_wind_mps"):
             conv[name] = _non_negative
         out = _from_mapping(cls, path, data, conv, set())
         if out.clearance_c <= 1.0:
@@ -176,7 +179,7 @@ class LawParams:
 
     Derived (paper section 3, ALGORITHM.md):
 
-    - ``r_l_m = v_c / omega_max``: loiter radius.
+    - ``r_l_m = (v_c + W) / omega_max``: loiter radius (``W`` the design wind, 0 by default).
     - ``d_fcp_m = sqrt(R_o^2 + 2 R_o R_l)``: distance of the Final Cruise Point from the centre.
     - ``d_dp_m = sqrt((R_o + R_l + s)^2 - R_l^2)``: distance of the Decision Point, ``s`` the
       safety distance (the paper's ``2 r_uav``).
@@ -201,7 +204,7 @@ class LawParams:
 
     def __post_init__(self):
         a, c, k = self.airframe, self.circle, self.coordination
-        r_l = a.v_c_mps / a.omega_max_radps
+        r_l = (a.v_c_mps + k.design_wind_mps) / a.omega_max_radps
         r_o = c.radius_m
         if r_o < r_l:
             raise ConfigError("circle.radius_m",

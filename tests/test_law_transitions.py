@@ -58,7 +58,7 @@ def test_the_single_uav_path_cruise_fcp_and_arrival():
     # the decision at the DP (with its tolerance), the turn at the FCP
     d0 = math.hypot(fa[0][1], fa[0][2])
     assert p.d_dp_m <= d0 <= p.d_dp_m + p.coordination.dp_tolerance_m + 0.5   # + one step of lead
-    turning = [r for r in fa if r[4].omega_radps == pytest.approx(-0.1)]
+    turning = [r for r in fa if "final turn" in r[4].reason]
     d_turn = math.hypot(turning[0][1], turning[0][2])
     assert p.d_fcp_m - 0.5 <= d_turn <= p.d_fcp_m + p.coordination.fcp_tolerance_m + 0.25   # + half a step
     t, x, y, th, c = track[-1]

@@ -1,0 +1,76 @@
+#!/usr/bin/env python3
+"""Benchmark (not a test): wall time of the paper scenario and of a 50-UAV scenario on the
+kinematic simulator, and the cost of one guidance decision with 10 and 50 peers in view.
+
+    python tools/bench_sim.py            # targets: paper < 2 s, one decision with 50 peers < 0.5 ms
+"""
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from companion.law import CoordinationLaw          # noqa: E402
+from companion.scenario import load_scenario       # noqa: E402
+from companion.types import Mode, OwnState, PeerState  # noqa: E402
+from sitl.generate import make_scenario, random_starts  # noqa: E402
+from sitl.kinematic import simulate                 # noqa: E402
+
+
+def best_of(fn, n=3):
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        r = fn()
+        out.append(time.perf_counter() - t0)
+    return min(out), r
+
+
+def decision_cost(n_peers: int, reps: int = 20000) -> float:
+    """Seconds per update() of a cruising UAV with n_peers loitering peers all within range,
+    none blocking (so every peer's corridor test runs in full)."""
+    p = load_scenario().params
+    law = CoordinationLaw(1, p)
+    law.update(OwnState(3000.0, 0.0, math.pi, 10.0), [], 0.0)
+    law.m.mode, law.m.line_phi = Mode.CRUISE, 0.0
+    peers = []
+    for k in range(n_peers):
+        a = 2 * math.pi * k / n_peers
+        x, y = 3000.0 + 700.0 * math.cos(a), 700.0 * math.sin(a)
+        if abs(y) < 420 and x < 3000:      # keep them off our corridor: full test, no block
+            y = math.copysign(420.0, y if y else 1.0)
+        peers.append(PeerState(k + 2, x, y, 0.0, Mode.COLLISION_AVOIDANCE, x, y, float("nan")))
+    own = OwnState(3000.0, 0.0, math.pi, 10.0)
+    t = 0.0
+    t0 = time.perf_counter()
+    for i in range(reps):
+        t += 0.05
+        law.m.mode = Mode.CRUISE
+        law.update(own, peers, t)
+    return (time.perf_counter() - t0) / reps
+
+
+def main() -> int:
+    paper = load_scenario()
+    wall, res = best_of(lambda: simulate(paper))
+    n_on = len({tr.uav_id for tr in res.transitions if tr.mode == "ON_CIRCLE"})
+    print(f"paper scenario (10 UAVs, dt {paper.sim.dt_s} s): {wall:.2f} s wall for {res.t_end_s:.0f} s simulated "
+          f"({res.steps} steps), {n_on}/10 on circle  [target < 2 s]")
+    p = paper.params
+    sc50 = make_scenario("random-50", p, random_starts(50, p, seed=7, r_max_m=6000.0), dt_s=0.05, t_max_s=8000.0)
+    wall50, r50 = best_of(lambda: simulate(sc50), n=1)
+    n50 = len({tr.uav_id for tr in r50.transitions if tr.mode == "ON_CIRCLE"})
+    print(f"50 random UAVs (dt 0.05 s): {wall50:.2f} s wall for {r50.t_end_s:.0f} s simulated, {n50}/50 on circle, "
+          f"min separation {r50.min_sep_m:.1f} m")
+    for n in (10, 50):
+        c = statistics.median(decision_cost(n) for _ in range(3))
+        print(f"one decision, {n} peers in view: {c * 1e3:.4f} ms  [target < 0.5 ms]")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
