@@ -1,0 +1,121 @@
+"""Go/no-go: is the mission flyable for these airframe bounds in this wind?
+
+``orbit envelope CONFIG [--wind-mps W] [--roll-limit-deg B]``; CONFIG is a scenario or a vehicle
+config. Every figure is a closed form, so a test director can check it by hand:
+
+- the law's loiters are ground circles of radius ``R_l`` flown at turn rate ``V_g / R_l`` (see
+  the law): downwind ``V_g = v_c + W``, which must stay within ``omega_max`` — the wind the loiters
+  are sized for is ``W_loiter = omega_max R_l - v_c`` (``coordination.design_wind_mps``);
+- on the circle the virtual leader runs at ground speed ``v_c``, so the airspeed must swing by
+  ``W`` about ``v_c`` inside ``[v_min, v_max]``: ``W_speed = min(v_max - v_c, v_c - v_min)``;
+- the bank of a coordinated turn at ground speed ``V`` on a ground circle of radius ``R`` is at most
+  about ``atan(V^2 / (g R))`` (downwind, crab neglected): ``R_l`` at ``v_c + W`` and ``R_o`` at
+  ``v_c + W`` must stay under the roll limit: ``W_bank = sqrt(g R_l tan(limit)) - v_c``;
+- the ground-speed margin upwind is ``v_min - W`` (must be positive, i.e. progress into wind even
+  at the slowest airspeed).
+
+The maximum wind is the smallest of ``W_loiter, W_speed, W_bank, v_min``.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from .params import ConfigError, LawParams
+
+G = 9.80665
+
+
+def envelope(params: LawParams, wind_mps: float, roll_limit_deg: float = 45.0) -> dict:
+    a = params.airframe
+    r_l, r_o = params.r_l_m, params.circle.radius_m
+    w = wind_mps
+    lim = math.radians(roll_limit_deg)
+    vg_down = a.v_c_mps + w
+    bank_rl = math.degrees(math.atan(vg_down ** 2 / (G * r_l)))
+    bank_ro = math.degrees(math.atan(vg_down ** 2 / (G * r_o)))
+    w_loiter = a.omega_max_radps * r_l - a.v_c_mps
+    w_speed = min(a.v_max_mps - a.v_c_mps, a.v_c_mps - a.v_min_mps)
+    w_bank = math.sqrt(G * r_l * math.tan(lim)) - a.v_c_mps
+    w_max = min(w_loiter, w_speed, w_bank, a.v_min_mps)
+    checks = [
+        ("ground speed upwind at v_min (m/s)", a.v_min_mps - w, "> 0", a.v_min_mps - w > 0.0),
+        ("loiter turn rate downwind (rad/s)", vg_down / r_l, f"<= omega_max {a.omega_max_radps:g}",
+         vg_down / r_l <= a.omega_max_radps + 1e-12),
+        ("airspeed swing on the circle (m/s)", w, f"<= {w_speed:g} (speed bounds about v_c)", w <= w_speed + 1e-12),
+        ("bank in a loiter downwind (deg)", bank_rl, f"<= roll limit {roll_limit_deg:g}", bank_rl <= roll_limit_deg),
+        ("bank on the circle downwind (deg)", bank_ro, f"<= roll limit {roll_limit_deg:g}", bank_ro <= roll_limit_deg),
+    ]
+    return {
+        "wind_mps": w,
+        "roll_limit_deg": roll_limit_deg,
+        "r_l_m": r_l,
+        "r_o_m": r_o,
+        "ground_speed_margin_mps": a.v_min_mps - w,
+        "bank_loiter_downwind_deg": bank_rl,
+        "bank_circle_downwind_deg": bank_ro,
+        "max_wind_loiter_mps": w_loiter,
+        "max_wind_speed_mps": w_speed,
+        "max_wind_bank_mps": w_bank,
+        "max_wind_mps": w_max,
+        "checks": checks,
+        "go": all(ok for *_, ok in checks),
+    }
+
+
+def _load_params(path: str) -> LawParams:
+    import yaml
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(path, "no such file", "give a scenario or vehicle config YAML")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError:
+        raise ConfigError(path, "is not valid YAML", "fix the YAML syntax") from None
+    if isinstance(data, dict) and "uavs" in data:
+        from .scenario import parse_scenario
+        return parse_scenario(data, path).params
+    try:
+        from .vehicle import load_vehicle_config  # the companion's vehicle config
+    except ImportError:
+        raise ConfigError(path, "is not a scenario (no 'uavs')", "give a scenario file") from None
+    return load_vehicle_config(path).params
+
+
+def add_arguments(p) -> None:
+    p.add_argument("config", help="scenario or vehicle config YAML")
+    p.add_argument("--wind-mps", type=float, default=0.0, help="steady wind speed, m/s (default 0)")
+    p.add_argument("--roll-limit-deg", type=float, default=45.0,
+                   help="the autopilot's ROLL_LIMIT_DEG (default 45, ArduPlane's default)")
+
+
+def run(args) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    if not math.isfinite(args.wind_mps) or args.wind_mps < 0:
+        raise ConfigError("--wind-mps", f"must be >= 0, got {args.wind_mps:g}", "give the wind speed in m/s")
+    if not 0 < args.roll_limit_deg < 90:
+        raise ConfigError("--roll-limit-deg", f"must be in (0, 90), got {args.roll_limit_deg:g}",
+                          "give ROLL_LIMIT_DEG in degrees")
+    params = _load_params(args.config)
+    e = envelope(params, args.wind_mps, args.roll_limit_deg)
+    t = Table(title=f"envelope: wind {e['wind_mps']:g} m/s, roll limit {e['roll_limit_deg']:g} deg, "
+                    f"R_l {e['r_l_m']:.0f} m, R_o {e['r_o_m']:.0f} m", title_justify="left")
+    for col in ("check", "value", "needs", "result"):
+        t.add_column(col)
+    for name, value, need, ok in e["checks"]:
+        t.add_row(name, f"{value:.3f}", need, "[green]ok[/]" if ok else "[red]NO[/]")
+    c = Console()
+    c.print(t)
+    c.print(f"maximum wind: {e['max_wind_mps']:.2f} m/s  (loiter sizing {e['max_wind_loiter_mps']:.2f}, "
+            f"speed bounds {e['max_wind_speed_mps']:.2f}, roll limit {e['max_wind_bank_mps']:.2f}, "
+            f"progress upwind {params.airframe.v_min_mps:.2f})")
+    if e["go"]:
+        c.print("[green]GO[/]: the mission is flyable in this wind")
+        return 0
+    fix = "" if e["max_wind_loiter_mps"] >= args.wind_mps else \
+        f"; to fly it, set coordination.design_wind_mps >= {args.wind_mps:g} (larger loiters)"
+    c.print(f"[red]NO-GO[/]: wind above what these bounds allow{fix}")
+    return 1

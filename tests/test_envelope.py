@@ -1,0 +1,47 @@
+"""The go/no-go calculator against hand-computed cases."""
+import math
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from companion.envelope import envelope
+from tests.helpers import paper_params
+
+
+def test_paper_parameters_in_calm_air_by_hand():
+    e = envelope(paper_params(), 0.0, 45.0)
+    assert e["go"]
+    assert e["bank_loiter_downwind_deg"] == pytest.approx(5.82, abs=0.01)     # atan(10^2 / (g 100)); paper: 5.8
+    assert e["bank_circle_downwind_deg"] == pytest.approx(0.584, abs=0.001)   # atan(10^2 / (g 1000))
+    assert e["ground_speed_margin_mps"] == pytest.approx(8.0)
+    assert e["max_wind_loiter_mps"] == pytest.approx(0.0)    # R_l = v_c / omega_max leaves no room for wind
+    assert e["max_wind_mps"] == pytest.approx(0.0)
+
+
+def test_a_design_wind_of_2_mps_by_hand():
+    p = paper_params(design_wind_mps=2.0)
+    assert p.r_l_m == pytest.approx(120.0)
+    e = envelope(p, 2.0, 45.0)
+    assert e["go"]
+    assert e["bank_loiter_downwind_deg"] == pytest.approx(math.degrees(math.atan(144.0 / (9.80665 * 120.0))))
+    assert e["max_wind_bank_mps"] == pytest.approx(math.sqrt(9.80665 * 120.0) - 10.0)
+    assert e["max_wind_mps"] == pytest.approx(2.0)
+    assert not envelope(p, 2.5, 45.0)["go"]                   # past the loiter sizing
+    assert not envelope(p, 2.0, 6.0)["go"]                    # a 6 deg roll limit is too low
+
+
+def test_the_cli_says_go_or_no_go_with_the_exit_status(tmp_path):
+    from companion.scenario import load_scenario
+    sc = load_scenario().raw
+    sc["coordination"] = {"clearance_c": 2.0, "design_wind_mps": 2.0}
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    cmd = [sys.executable, "-m", "companion.cli", "envelope", str(f)]
+    r = subprocess.run(cmd + ["--wind-mps", "1.5"], capture_output=True, text=True)
+    assert r.returncode == 0 and "GO" in r.stdout
+    r = subprocess.run(cmd + ["--wind-mps", "4"], capture_output=True, text=True)
+    assert r.returncode == 1 and "NO-GO" in r.stdout and "design_wind_mps" in r.stdout
+    r = subprocess.run(cmd + ["--wind-mps", "-1"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--wind-mps" in r.stderr
