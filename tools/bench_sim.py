@@ -61,11 +61,11 @@ def main() -> int:
     print(f"paper scenario (10 UAVs, dt {paper.sim.dt_s} s): {wall:.2f} s wall for {res.t_end_s:.0f} s simulated "
           f"({res.steps} steps), {n_on}/10 on circle  [target < 2 s]")
     p = paper.params
-    sc50 = make_scenario("random-50", p, random_starts(50, p, seed=7, r_max_m=6000.0), dt_s=0.05, t_max_s=8000.0)
+    sc50 = make_scenario("random-50", p, random_starts(50, p, seed=7, r_max_m=6000.0), dt_s=0.05, t_max_s=4000.0)
     wall50, r50 = best_of(lambda: simulate(sc50), n=1)
     n50 = len({tr.uav_id for tr in r50.transitions if tr.mode == "ON_CIRCLE"})
     print(f"50 random UAVs (dt 0.05 s): {wall50:.2f} s wall for {r50.t_end_s:.0f} s simulated, {n50}/50 on circle, "
-          f"min separation {r50.min_sep_m:.1f} m")
+          f"min separation {r50.min_sep_m:.1f} m (50 > N_max: the rest wait at their Decision Points)")
     for n in (10, 50):
         c = statistics.median(decision_cost(n) for _ in range(3))
         print(f"one decision, {n} peers in view: {c * 1e3:.4f} ms  [target < 0.5 ms]")
