@@ -1,0 +1,428 @@
+"""``orbit demo [SCENARIO] [--speedup K] [--out DIR]``: the swarm flying end to end.
+
+JSBSim SITL (in this process, one thread: :class:`sitl.jsbsim.server.SitlServer`) + the peer-radio
+relay (a subprocess: ``python -m sitl.peer_radio``) + one companion per UAV (real OS processes:
+``python -m companion.process --engage``), all on 127.0.0.1. Progress shows the UAVs per state
+(the ORB_ST each companion reports, recorded by the SITL) and the minimum separation so far
+(SITL truth). At the end: ``trajectory.csv`` (the SITL truth, in the flown - scaled - frame),
+``summary.json``, plots and the table, as ``orbit simulate`` writes them.
+
+**Scaling.** The paper's scenario (10 m/s, omega 0.1 rad/s, R_o 1000 m) is slower than the SITL
+airframe can fly (AIRSPEED_MIN 12 m/s, stall near 10). It is flown scaled geometrically by ``k``:
+every length and speed times ``k``, angular rates and times unchanged, so every angle, time,
+turn rate and decision of the paper is the same and only metres change. ``k`` is chosen so that
+the cruise speed becomes 20 m/s when ``v_min`` is below 14 m/s (paper: k = 2, 20 m/s,
+R_o 2000 m, R_l 200 m, r_uav 3 m); ``--scale`` overrides.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import fields
+from pathlib import Path
+
+import yaml
+
+from .geo import geodetic_from_enu
+from .params import ConfigError, Coordination
+from .scenario import Scenario, load_scenario, parse_scenario
+
+EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
+#: sim seconds per wall second by default: measured on a 2-core machine with 10 UAVs (COMPANION.md)
+DEFAULT_SPEEDUP = 8.0
+#: scenarios whose v_min is below this are scaled so that v_c becomes TARGET_V_C
+MIN_FLYABLE_MPS = 14.0
+TARGET_V_C = 20.0
+#: coordination keys that are lengths (scaled by k) and per-length gains (divided by k)
+_LENGTH_KEYS = ("detection_range_m", "safety_distance_m", "dp_tolerance_m", "fcp_tolerance_m", "doc_tie_m",
+                "block_hysteresis_m")
+_PER_LENGTH_KEYS = ("line_gain_per_m",)
+_SPEED_KEYS = ("design_wind_mps",)
+
+
+def auto_scale(sc: Scenario) -> float:
+    a = sc.params.airframe
+    return 1.0 if a.v_min_mps >= MIN_FLYABLE_MPS else TARGET_V_C / a.v_c_mps
+
+
+def coordination_dict(k: Coordination, scale: float = 1.0) -> dict:
+    out = {}
+    for f in fields(k):
+        v = getattr(k, f.name)
+        if v is None:
+            continue
+        if f.name in _LENGTH_KEYS or f.name in _SPEED_KEYS:
+            v = v * scale
+        elif f.name in _PER_LENGTH_KEYS:
+            v = v / scale
+        out[f.name] = v
+    return out
+
+
+def scale_scenario(sc: Scenario, k: float) -> Scenario:
+    """Every length and speed times ``k``; angular rates and times unchanged."""
+    if k == 1.0:
+        return sc
+    a, c = sc.params.airframe, sc.params.circle
+    data = {
+        "name": f"{sc.name}-x{k:g}",
+        "circle": {"center_m": [c.center_m[0] * k, c.center_m[1] * k], "radius_m": c.radius_m * k},
+        "airframe": {"v_c_mps": a.v_c_mps * k, "v_min_mps": a.v_min_mps * k, "v_max_mps": a.v_max_mps * k,
+                     "omega_max_radps": a.omega_max_radps, "r_uav_m": a.r_uav_m * k},
+        "coordination": coordination_dict(sc.params.coordination, k),
+        "sim": {"dt_s": sc.sim.dt_s, "t_max_s": sc.sim.t_max_s, "sample_s": sc.sim.sample_s,
+                "settle_s": sc.sim.settle_s},
+        "origin": {"lat_deg": sc.origin.lat_deg, "lon_deg": sc.origin.lon_deg, "alt_m": sc.origin.alt_m},
+        "wind": {"speed_mps": sc.wind.speed_mps, "from_deg": sc.wind.from_deg, "turbulence": sc.wind.turbulence,
+                 "seed": sc.wind.seed},
+        "mission": {"alt_m": sc.mission_alt_m},
+        "uavs": [{"id": u.id, "x_m": u.x_m * k, "y_m": u.y_m * k, "theta_deg": math.degrees(u.theta_rad),
+                  **({} if u.alt_m is None else {"alt_m": u.alt_m})} for u in sc.uavs],
+    }
+    return parse_scenario(data, data["name"])
+
+
+def swarm_dict(sc: Scenario, autopilot_uris: dict[int, str], peers_uri: str, guidance: dict | None = None) -> dict:
+    """A swarm file for the scenario: the circle's centre as lat/lon, the scenario's airframe and
+    coordination, one vehicle per UAV with its autopilot URI."""
+    a, c = sc.params.airframe, sc.params.circle
+    lat, lon, _ = geodetic_from_enu(c.center_m[0], c.center_m[1], 0.0, sc.origin)
+    return {
+        "swarm": {"name": sc.name},
+        "mission": {"circle_lat_deg": lat, "circle_lon_deg": lon, "radius_m": c.radius_m, "alt_m": sc.mission_alt_m},
+        "airframe": {"v_c_mps": a.v_c_mps, "v_min_mps": a.v_min_mps, "v_max_mps": a.v_max_mps,
+                     "omega_max_radps": a.omega_max_radps, "r_uav_m": a.r_uav_m},
+        "coordination": coordination_dict(sc.params.coordination),
+        "peers": {"uri": peers_uri, "timeout_s": 1.5, "rate_hz": 5.0},
+        "guidance": dict(guidance or {"rate_hz": 10}),
+        "vehicles": [{"id": u.id, "autopilot": autopilot_uris[u.id]} for u in sc.uavs],
+    }
+
+
+def _free_udp_port() -> int:
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def free_port_block(n: int, stride: int = 10) -> int:
+    """A base port such that base + stride*i (i < n) are all free UDP ports right now."""
+    import random
+    import socket
+    rng = random.Random(os.getpid() ^ int(time.time() * 1000))
+    for _ in range(200):
+        base = rng.randrange(20000, 60000 - stride * n)
+        socks = []
+        try:
+            for i in range(n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + stride * i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free block of UDP ports")
+
+
+class Swarm:
+    """SITL thread + relay process + one companion process per UAV; ``with Swarm(...) as s:``.
+
+    ``companion_ids``: the UAVs that get a companion (default all); ``sitl_kwargs`` go to
+    :class:`SitlServer` (params, params_by_id, wind, mode ...)."""
+
+    def __init__(self, scenario: Scenario, out_dir: str | Path, speedup: float = DEFAULT_SPEEDUP,
+                 companion_ids: list[int] | None = None, engage: bool = True, guidance: dict | None = None,
+                 sitl_kwargs: dict | None = None, radio_args: list[str] | None = None,
+                 autopilot_uri_of=None, sample_s: float = 0.5):
+        from sitl.jsbsim.server import SitlServer
+        self.scenario = scenario
+        self.out = Path(out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        n = len(scenario.uavs)
+        self.base_port = free_port_block(n)
+        self.radio_port = _free_udp_port()
+        self.sitl = SitlServer(scenario, speedup=speedup, base_port=self.base_port, out_dir=self.out,
+                               sample_s=sample_s, **(sitl_kwargs or {}))
+        uris = {u.id: f"udpout:127.0.0.1:{self.base_port + 10 * i}" for i, u in enumerate(scenario.uavs)}
+        if autopilot_uri_of:
+            uris.update({k: v for k, v in autopilot_uri_of(self).items()})
+        self.autopilot_uris = uris
+        self.swarm_file = self.out / "swarm.yaml"
+        self.swarm_file.write_text(yaml.safe_dump(swarm_dict(scenario, uris, f"relay:127.0.0.1:{self.radio_port}",
+                                                             guidance), sort_keys=False))
+        self.companion_ids = [u.id for u in scenario.uavs] if companion_ids is None else list(companion_ids)
+        self.engage = engage
+        self.radio_args = list(radio_args or [])
+        self.procs: dict[int, subprocess.Popen] = {}
+        self.radio: subprocess.Popen | None = None
+        self._logs: list = []
+
+    def log_dir(self, uav_id: int) -> Path:
+        return self.out / f"uav{uav_id}"
+
+    def start(self) -> "Swarm":
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        rlog = open(self.out / "radio.log", "w")
+        self._logs.append(rlog)
+        self.radio = subprocess.Popen([sys.executable, "-m", "sitl.peer_radio", "--port", str(self.radio_port),
+                                       *self.radio_args], stdout=rlog, stderr=subprocess.STDOUT, env=env)
+        self.sitl.build()                 # binds every endpoint: the companions' first packets queue there
+        for uid in self.companion_ids:
+            self.start_companion(uid)
+        self.wait_companions_started()
+        self.sitl.start()
+        return self
+
+    def wait_companions_started(self, timeout_s: float = 20.0) -> None:
+        """Until every companion has opened its logs (imports done), so none misses the start."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if all((self.log_dir(u) / "decisions.jsonl").exists() or self.procs[u].poll() is not None
+                   for u in self.companion_ids):
+                return
+            time.sleep(0.05)
+
+    def start_companion(self, uid: int, extra: list[str] | None = None) -> subprocess.Popen:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        d = self.log_dir(uid)
+        d.mkdir(parents=True, exist_ok=True)
+        f = open(d / "stderr.log", "a")
+        self._logs.append(f)
+        cmd = [sys.executable, "-m", "companion.process", "--config", str(self.swarm_file), "--id", str(uid),
+               "--autopilot", self.autopilot_uris[uid], "--log-dir", str(d), *(["--engage"] if self.engage else []),
+               *(extra or [])]
+        p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        self.procs[uid] = p
+        return p
+
+    def stop_companion(self, uid: int, timeout_s: float = 5.0) -> int | None:
+        p = self.procs.get(uid)
+        if p is None:
+            return None
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(2)
+        return p.returncode
+
+    def stop(self) -> None:
+        for uid in list(self.procs):
+            p = self.procs[uid]
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for uid in list(self.procs):
+            self.stop_companion(uid)
+        try:
+            self.sitl.stop()
+        finally:
+            if self.radio is not None and self.radio.poll() is None:
+                self.radio.terminate()
+                try:
+                    self.radio.wait(5)
+                except subprocess.TimeoutExpired:
+                    self.radio.kill()
+            for f in self._logs:
+                f.close()
+
+    def __enter__(self) -> "Swarm":
+        try:
+            return self.start()
+        except BaseException:
+            self.stop()
+            raise
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # ------------------------------------------------------------------ monitoring
+    def states(self) -> dict[int, str]:
+        return {v.uav_id: v.truth.companion_state for v in self.sitl.vehicles}
+
+    def min_separation(self) -> tuple[float, tuple[int, int]]:
+        tr = [v.truth for v in self.sitl.vehicles]
+        best, pair = math.inf, (0, 0)
+        for i in range(len(tr)):
+            for j in range(i + 1, len(tr)):
+                d = math.hypot(tr[i].x_m - tr[j].x_m, tr[i].y_m - tr[j].y_m)
+                if d < best:
+                    best, pair = d, (tr[i].uav_id, tr[j].uav_id)
+        return best, pair
+
+    def dead_companions(self) -> list[int]:
+        return [uid for uid, p in self.procs.items() if p.poll() is not None]
+
+
+def command_bound_violations(swarm: Swarm) -> tuple[int, int]:
+    """(commands outside [v_min, v_max] x [-omega_max, omega_max], commands) over every companion's
+    inputs.jsonl: what the law asked for, the quantity the paper bounds."""
+    import json
+    a = swarm.scenario.params.airframe
+    bad = total = 0
+    for uid in swarm.companion_ids:
+        p = swarm.log_dir(uid) / "inputs.jsonl"
+        if not p.exists():
+            continue
+        for line in p.read_text().splitlines():
+            if '"cmd"' not in line:
+                continue
+            _, v, w = json.loads(line)["cmd"]
+            total += 1
+            if v < a.v_min_mps - 1e-6 or v > a.v_max_mps + 1e-6 or abs(w) > a.omega_max_radps + 1e-6:
+                bad += 1
+    return bad, total
+
+
+def fly(swarm: Swarm, t_max_s: float, settle_s: float | None, progress=None, poll_s: float = 0.25) -> dict:
+    """Run until every UAV is ON_CIRCLE for ``settle_s`` (sim), ``t_max_s`` (sim), or a companion dies.
+    Returns {"t_end_s", "min_sep_m", "min_sep_pair", "min_sep_t_s", "wall_s", "dead"}."""
+    sitl = swarm.sitl
+    wall0 = time.monotonic()
+    best = (math.inf, (0, 0), 0.0)
+    t_all = None
+    dead: list[int] = []
+    while True:
+        time.sleep(poll_s)
+        t = sitl.t_s
+        d, pair = swarm.min_separation()
+        if d < best[0]:
+            best = (d, pair, t)
+        st = swarm.states()
+        if all(s == "ON_CIRCLE" for s in st.values()):
+            t_all = t if t_all is None else t_all
+        else:
+            t_all = None
+        if progress:
+            progress(t, st, best)
+        dead = swarm.dead_companions()
+        if dead or sitl.error is not None or (sitl._thread is not None and not sitl._thread.is_alive()):
+            break
+        if t >= t_max_s or (t_all is not None and settle_s is not None and t - t_all >= settle_s):
+            break
+    return {"t_end_s": sitl.t_s, "min_sep_m": best[0], "min_sep_pair": best[1], "min_sep_t_s": best[2],
+            "wall_s": time.monotonic() - wall0, "dead": dead}
+
+
+# ----------------------------------------------------------------------------- CLI
+
+def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    p.add_argument("scenario", nargs="?", default=None, help="scenario YAML (default: the bundled paper scenario)")
+    p.add_argument("--speedup", type=float, default=DEFAULT_SPEEDUP,
+                   help=f"sim seconds per wall second (default {DEFAULT_SPEEDUP:g}: every companion keeps its "
+                        "guidance rate on a 2-core machine with 10 UAVs)")
+    p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
+    p.add_argument("--scale", type=float, default=None,
+                   help="geometric scale k (lengths and speeds x k); default: automatic (paper: 2)")
+    p.add_argument("--t-max-s", type=float, default=None, help="stop after this much sim time (default: the scenario's)")
+    p.add_argument("--settle-s", type=float, default=60.0, help="stop this long after all are ON_CIRCLE (default 60)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from sitl.record import plot, read_trajectory, summarize, write_summary, write_trajectory
+    from .cli import print_table
+
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise ConfigError("--speedup", f"must be > 0, got {args.speedup:g}", f"use e.g. {DEFAULT_SPEEDUP:g}")
+    sc0 = load_scenario(args.scenario)
+    k = auto_scale(sc0) if args.scale is None else args.scale
+    if not (math.isfinite(k) and k > 0):
+        raise ConfigError("--scale", f"must be > 0, got {k:g}", "leave it out for automatic scaling")
+    sc = scale_scenario(sc0, k)
+    a = sc.params.airframe
+    if a.v_min_mps < 12.0 or a.v_max_mps > 25.0:
+        raise ConfigError("airframe", f"[v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}] m/s (after scale {k:g}) "
+                          "is outside the SITL airframe's 12..25 m/s", "use --scale so the speeds fit 12..25 m/s")
+    out = Path(args.out)
+    t_max = args.t_max_s or sc.sim.t_max_s
+    console = Console(stderr=True)
+    console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on JSBSim, scale k={k:g} "
+                  f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m), "
+                  f"speedup {args.speedup:g}, out {out}/")
+    last_print = [0.0]
+
+    def progress(t, st, best):
+        if args.quiet or time.monotonic() - last_print[0] < 2.0:
+            return
+        last_print[0] = time.monotonic()
+        counts = {}
+        for s in st.values():
+            counts[s or "-"] = counts.get(s or "-", 0) + 1
+        txt = "  ".join(f"{k_}:{n}" for k_, n in sorted(counts.items()))
+        console.print(f"t={t:7.1f} s  {txt}  min sep {best[0]:.1f} m (UAVs {best[1][0]},{best[1][1]})")
+
+    interrupted = False
+    swarm = Swarm(sc, out, speedup=args.speedup)
+    try:
+        swarm.start()
+        res = fly(swarm, t_max, args.settle_s, progress)
+    except KeyboardInterrupt:
+        interrupted = True
+        res = None
+    finally:
+        rtf = swarm.sitl.achieved_speedup
+        swarm.stop()
+    rows = read_trajectory(out / "truth.csv")
+    if not rows:
+        console.print("[red]no truth recorded[/]")
+        return EXIT_FAIL
+    write_trajectory(out / "trajectory.csv", rows)
+    bad_cmds, n_cmds = command_bound_violations(swarm)
+    # bounds are checked on the commands; the truth's course rate is a measurement of a real airframe
+    # (roll overshoot at transitions, and the autopilot's own loiter before engagement)
+    summary = summarize(rows, sc.params, bound_violations=bad_cmds)
+    w_max = sc.params.airframe.omega_max_radps
+    summary["run"]["commands"] = n_cmds
+    summary["run"]["truth_course_rate_max_radps"] = round(max(abs(r[6]) for r in rows if r[7]), 4) \
+        if any(r[7] for r in rows) else None
+    summary["run"]["truth_samples_course_rate_over_1p1_omega_max"] = sum(
+        1 for r in rows if r[7] and abs(r[6]) > 1.1 * w_max)
+    summary["run"]["scenario"] = sc.name
+    summary["run"]["source"] = "jsbsim+companions"
+    summary["run"]["scale_k"] = k
+    summary["run"]["speedup_requested"] = args.speedup
+    summary["run"]["speedup_achieved"] = round(rtf, 2)
+    if res is not None:
+        summary["run"]["wall_s"] = round(res["wall_s"], 1)
+        summary["run"]["companions_died"] = res["dead"]
+        if res["dead"]:
+            summary["run"]["ok"] = False
+    write_summary(out / "summary.json", summary)
+    if not args.no_plots:
+        plot(out, rows, sc.params, summary, sc.name)
+    print_table(summary, out)
+    if res is not None:
+        console.print(f"wall {res['wall_s']:.0f} s, achieved speedup {rtf:.1f}x"
+                      + (f", companions died: {res['dead']} (see {out}/uavN/stderr.log)" if res["dead"] else ""))
+    if interrupted:
+        return 130
+    return EXIT_OK if summary["run"]["ok"] else EXIT_FAIL
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="orbit demo", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    try:
+        return run(p.parse_args(argv))
+    except ConfigError as exc:
+        sys.stderr.write(f"orbit demo: error: {exc}\n")
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,567 @@
+"""``orbit companion``: one UAV's companion process: autopilot link + peer bus + the law.
+
+    orbit companion --config VEHICLE_OR_SWARM.yaml [--id N] --autopilot URI [--peers URI]
+                    [--engage] [--log-dir DIR]
+
+Phases (:class:`Phase`): CONNECTING (waiting for the autopilot's own heartbeat) -> CHECKING (type,
+parameters, telemetry rates) -> STANDBY (ready, not in GUIDED) <-> ENGAGED (GUIDED: the law runs and
+setpoints stream) ; ENGAGED -> HOLD (link silent: nothing is sent; back to ENGAGED when telemetry
+returns, still in GUIDED, clock continuous). REFUSED ends the process with status 1.
+
+Clocks: the law, the peer bus and every periodic command run on the autopilot's ``time_boot_ms``
+(GLOBAL_POSITION_INT). The wall clock is used only to *detect silence* (link watchdog, ACK and
+start-up timeouts) and for our own 1 Hz HEARTBEAT. Each guidance tick is caused by a new
+GLOBAL_POSITION_INT, so when the telemetry stops, the setpoints stop with it.
+See companion/COMPANION.md.
+"""
+from __future__ import annotations
+
+import argparse
+import enum
+import math
+import signal
+import sys
+import time
+from dataclasses import asdict
+from typing import Callable
+
+from .geo import enu_from_geodetic, geodetic_from_enu, yaw_to_theta, wrap_pi
+from .law import CoordinationLaw
+from .link import AutopilotLink, is_autopilot_heartbeat, mavlink
+from .logs import CompanionLogs, own_row, peer_rows
+from .params import ConfigError
+from .peerbus import PeerBus, PeerBusError, make_transport
+from .setpoints import (ATTITUDE_TYPE_MASK, Periodic, SpeedGate, bank_for_course_rate, clamp_bank,
+                        course_and_speed, right_loiter_centre, roll_quaternion)
+from .types import Command, OwnState
+from .vehicle import VehicleConfig, load_vehicle_config
+
+GUIDED = 15
+MODE_NAMES = {0: "MANUAL", 1: "CIRCLE", 2: "STABILIZE", 3: "TRAINING", 4: "ACRO", 5: "FBWA", 6: "FBWB", 7: "CRUISE",
+              8: "AUTOTUNE", 10: "AUTO", 11: "RTL", 12: "LOITER", 13: "TAKEOFF", 15: "GUIDED"}
+EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
+#: parameters read at start: (name, required); the airspeed pair has a pre-4.5 alias
+PARAMS_NEEDED = ("ROLL_LIMIT_DEG", "AIRSPEED_MIN", "AIRSPEED_MAX")
+PARAM_ALIASES = {"AIRSPEED_MIN": "ARSPD_FBW_MIN", "AIRSPEED_MAX": "ARSPD_FBW_MAX", "ROLL_LIMIT_DEG": "LIM_ROLL_CD"}
+PARAMS_OPTIONAL = ("WP_LOITER_RAD",)
+ACK_TIMEOUT_S = 2.0            # wall: a command without an ACK is resent, at most ACK_TRIES times
+ACK_TRIES = 3
+PARAM_TIMEOUT_S = 10.0         # wall: all parameters must have arrived by then
+HEARTBEAT_TIMEOUT_S = 3.0      # wall: autopilot heartbeat silence = link lost
+CMD_NAMES = {mavlink.MAV_CMD_DO_SET_MODE: "DO_SET_MODE", mavlink.MAV_CMD_GUIDED_CHANGE_SPEED: "GUIDED_CHANGE_SPEED",
+             mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE: "GUIDED_CHANGE_ALTITUDE",
+             mavlink.MAV_CMD_DO_REPOSITION: "DO_REPOSITION", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: "SET_MESSAGE_INTERVAL"}
+RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
+                5: "IN_PROGRESS", 6: "CANCELLED"}
+
+
+class Phase(enum.Enum):
+    CONNECTING = "CONNECTING"
+    CHECKING = "CHECKING"
+    STANDBY = "STANDBY"
+    ENGAGED = "ENGAGED"
+    HOLD = "HOLD"
+    REFUSED = "REFUSED"
+
+
+class _Pending:
+    __slots__ = ("label", "resend", "sent_wall", "tries", "on_result")
+
+    def __init__(self, label: str, resend: Callable[[], bool], sent_wall: float,
+                 on_result: Callable[[int], None] | None):
+        self.label, self.resend, self.sent_wall, self.tries, self.on_result = label, resend, sent_wall, 1, on_result
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    s = sorted(values)
+    return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
+
+
+class Companion:
+    """The companion of one vehicle. ``step()`` is one loop iteration; ``run()`` loops until stopped."""
+
+    def __init__(self, cfg: VehicleConfig, autopilot_uri: str, peers_uri: str | None = None, engage: bool = False,
+                 log_dir: str | None = None, connect_timeout_s: float = 60.0,
+                 link_factory=AutopilotLink, clock: Callable[[], float] = time.monotonic):
+        self.cfg = cfg
+        self.vid = cfg.vehicle_id
+        self.clock = clock
+        self.logs = CompanionLogs(log_dir)
+        self.link = link_factory(autopilot_uri, self.vid, self.vid, self.logs.tlog_path)
+        uri = peers_uri or cfg.peers.uri
+        try:
+            transport = make_transport(uri)
+        except PeerBusError as exc:
+            self.link.close()
+            raise ConfigError("--peers", str(exc), "use relay:HOST:PORT, udp-bcast:PORT or udp-mcast:GROUP:PORT") from None
+        self.bus = PeerBus(self.vid, transport, cfg.peers.swarm_ids, cfg.peers.timeout_s, cfg.peers.signing_key,
+                           orbit_rate_hz=cfg.peers.rate_hz, global_position_rate_hz=cfg.peers.rate_hz)
+        self.want_engage = engage
+        self.connect_timeout_s = connect_timeout_s
+        self.phase = Phase.CONNECTING
+        self.refusal: str | None = None
+        self.exit_code = EXIT_OK
+        self.stop_requested = False
+        now = clock()
+        self.t0_wall = now
+        self.next_hb_wall = now
+        self.last_ap_hb_wall: float | None = None
+        self.last_tel_wall: float | None = None
+        self.check_started_wall = 0.0
+        self.next_param_wall = 0.0
+        self.ap_mode: int | None = None
+        self.ap_type: int | None = None
+        self.params: dict[str, float] = {}
+        self.roll_limit_rad = math.radians(cfg.guidance.max_bank_deg)
+        self.loiter_radius_m = cfg.params.r_l_m
+        self.pending: dict[int, _Pending] = {}
+        self.engage_requested = False
+        self.link_lost_logged = False
+        # autopilot state
+        self.t_ap: float | None = None          # latest GLOBAL_POSITION_INT time, s
+        self.last_tick_t: float | None = None
+        self.yaw_rad: float | None = None
+        self.gpi = None
+        self.gpi_wall = 0.0
+        # law state
+        self.law: CoordinationLaw | None = None
+        self.last_cmd: Command | None = None
+        self.published = False
+        self.speed_gate = SpeedGate(cfg.guidance.speed_deadband_mps)
+        self.reposition_timer = Periodic(cfg.guidance.reposition_period_s)
+        self.state_timer = Periodic(1.0)
+        self.engaged_at: float | None = None
+        # measurements
+        self.ticks = 0
+        self.stale = 0
+        self.latencies_s: list[float] = []
+        self.tick_cpu_s: list[float] = []
+        self.cpu0 = time.process_time()
+        self.logs.decision(None, "start", None, f"companion {self.vid} on {autopilot_uri}, peers {uri}",
+                           engage=engage)
+
+    # ------------------------------------------------------------------ helpers
+    def _mode_name(self) -> str | None:
+        return None if self.last_cmd is None else self.last_cmd.mode.name
+
+    def say(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        """STATUSTEXT to the autopilot (the GCS sees it through the autopilot's routing)."""
+        self.link.statustext(("ORB%d: " % self.vid) + text, severity)
+
+    def refuse(self, why: str) -> None:
+        if self.phase is Phase.REFUSED:
+            return
+        self.phase = Phase.REFUSED
+        self.refusal = why
+        self.exit_code = EXIT_FAIL
+        self.logs.decision(self.t_ap, "refused", self._mode_name(), why)
+        self.say("refused: " + why, mavlink.MAV_SEVERITY_ERROR)
+        sys.stderr.write(f"orbit companion {self.vid}: refused: {why}\n")
+        sys.stderr.flush()
+
+    def _command(self, cmd_id: int, send: Callable[[], bool], on_result: Callable[[int], None] | None = None) -> None:
+        send()
+        self.pending[cmd_id] = _Pending(CMD_NAMES.get(cmd_id, str(cmd_id)), send, self.clock(), on_result)
+
+    # ------------------------------------------------------------------ loop
+    def run(self, max_wall_s: float | None = None) -> int:
+        end = None if max_wall_s is None else self.clock() + max_wall_s
+        try:
+            while not self.stop_requested and self.phase is not Phase.REFUSED:
+                if end is not None and self.clock() > end:
+                    break
+                self.link.wait(0.02)
+                self.step()
+        finally:
+            self.close()
+        return self.exit_code
+
+    def step(self) -> None:
+        msgs = self.link.recv_all()
+        now = self.clock()
+        for m in msgs:
+            try:
+                self.handle(m, now)
+            except Exception as exc:  # noqa: BLE001 - a message we could not handle never stops us
+                self.logs.decision(self.t_ap, "internal_error", self._mode_name(), f"{m.get_type()}: {exc!r}")
+        self.timers(now)
+
+    def timers(self, now: float) -> None:
+        if now >= self.next_hb_wall:
+            self.link.heartbeat()
+            self.next_hb_wall = now + 1.0
+        if self.phase is Phase.CONNECTING and now - self.t0_wall > self.connect_timeout_s:
+            self.refuse(f"no autopilot heartbeat (sysid {self.vid}, component 1) in {self.connect_timeout_s:g} s")
+            return
+        if self.phase is Phase.CHECKING:
+            if now - self.check_started_wall > PARAM_TIMEOUT_S:
+                missing = [p for p in PARAMS_NEEDED if self._param(p) is None]
+                self.refuse("no PARAM_VALUE for " + ", ".join(missing))
+                return
+            if now >= self.next_param_wall:
+                self._request_params()
+        for cmd_id, p in list(self.pending.items()):
+            if now - p.sent_wall > ACK_TIMEOUT_S:
+                if p.tries >= ACK_TRIES:
+                    del self.pending[cmd_id]
+                    self.logs.decision(self.t_ap, "command_refused", self._mode_name(), f"{p.label}: no COMMAND_ACK")
+                    self.say(f"{p.label}: no ACK", mavlink.MAV_SEVERITY_WARNING)
+                    if p.on_result:
+                        p.on_result(-1)
+                else:
+                    p.tries += 1
+                    p.sent_wall = now
+                    p.resend()
+        # link watchdog (wall clock: detects silence only; commanding stops with the telemetry)
+        silent_tel = self.last_tel_wall is None or now - self.last_tel_wall > self.cfg.guidance.link_timeout_s
+        silent_hb = self.last_ap_hb_wall is None or now - self.last_ap_hb_wall > HEARTBEAT_TIMEOUT_S
+        if self.phase is Phase.ENGAGED and (silent_tel or silent_hb):
+            self.phase = Phase.HOLD
+            why = "no telemetry" if silent_tel else "no heartbeat"
+            self.logs.decision(self.t_ap, "link_lost", self._mode_name(),
+                               f"{why} for > {self.cfg.guidance.link_timeout_s:g} s: not commanding "
+                               "(the autopilot loiters after its override timeout)")
+            self.say("link lost: holding", mavlink.MAV_SEVERITY_WARNING)
+        elif self.phase is Phase.STANDBY and silent_hb and not self.link_lost_logged:
+            self.link_lost_logged = True
+            self.logs.decision(self.t_ap, "link_lost", None, "no autopilot heartbeat")
+
+    # ------------------------------------------------------------------ messages
+    def handle(self, m, now: float) -> None:
+        if m.get_srcSystem() != self.vid or m.get_srcComponent() != 1:
+            return  # not our autopilot (one link may see every system)
+        t = m.get_type()
+        if t == "HEARTBEAT":
+            self._heartbeat(m, now)
+        elif self.phase is Phase.CONNECTING or self.phase is Phase.REFUSED:
+            return
+        elif t == "GLOBAL_POSITION_INT":
+            self._position(m, now)
+        elif t == "ATTITUDE":
+            if all(math.isfinite(v) for v in (m.roll, m.yaw)):
+                self.yaw_rad = m.yaw
+        elif t == "PARAM_VALUE":
+            name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode(errors="replace")
+            name = name.rstrip("\x00")
+            if math.isfinite(m.param_value):
+                self.params[name] = float(m.param_value)
+            if self.phase is Phase.CHECKING:
+                self._check_params()
+        elif t == "COMMAND_ACK":
+            self._ack(m)
+
+    def _heartbeat(self, m, now: float) -> None:
+        if not is_autopilot_heartbeat(m, self.vid):
+            return
+        self.last_ap_hb_wall = now
+        self.link_lost_logged = False
+        if self.phase is Phase.CONNECTING:
+            self.ap_type = m.type
+            self.logs.decision(None, "autopilot_found", None,
+                               f"sysid {self.vid} type {m.type} autopilot {m.autopilot} mode {m.custom_mode}")
+            if m.type != mavlink.MAV_TYPE_FIXED_WING:
+                name = mavlink.enums["MAV_TYPE"][m.type].name if m.type in mavlink.enums["MAV_TYPE"] else str(m.type)
+                self.refuse(f"autopilot is {name}, not MAV_TYPE_FIXED_WING")
+                return
+            if m.autopilot != mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+                self.refuse(f"autopilot firmware {m.autopilot} is not ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA)")
+                return
+            self.ap_mode = m.custom_mode
+            self.phase = Phase.CHECKING
+            self.check_started_wall = now
+            self._request_rates()
+            self._request_params()
+            return
+        old, self.ap_mode = self.ap_mode, m.custom_mode
+        if self.phase in (Phase.ENGAGED, Phase.HOLD) and m.custom_mode != GUIDED:
+            self.disengage(f"autopilot left GUIDED (now {MODE_NAMES.get(m.custom_mode, m.custom_mode)})")
+        elif self.phase is Phase.STANDBY and m.custom_mode == GUIDED and not self.engage_requested:
+            self.engage("operator selected GUIDED" if old != GUIDED else "autopilot in GUIDED")
+
+    def _request_rates(self) -> None:
+        g = self.cfg.guidance
+        for msg_id, hz in ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, g.rate_hz),
+                           (mavlink.MAVLINK_MSG_ID_ATTITUDE, g.rate_hz),
+                           (mavlink.MAVLINK_MSG_ID_VFR_HUD, 2.0),
+                           (mavlink.MAVLINK_MSG_ID_HEARTBEAT, g.heartbeat_rate_hz)):
+            us = 1e6 / hz
+            # acks of SET_MESSAGE_INTERVAL are matched by command id only: log them, don't track
+            self.link.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, us)
+
+    def _param(self, name: str) -> float | None:
+        if name in self.params:
+            return self.params[name]
+        alias = PARAM_ALIASES.get(name)
+        if alias and alias in self.params:
+            v = self.params[alias]
+            return v / 100.0 if alias.endswith("_CD") else v
+        return None
+
+    def _request_params(self) -> None:
+        for name in PARAMS_NEEDED + PARAMS_OPTIONAL:
+            if self._param(name) is None:
+                self.link.param_request_read(name)
+                if name in PARAM_ALIASES:
+                    self.link.param_request_read(PARAM_ALIASES[name])
+        self.next_param_wall = self.clock() + 1.0
+
+    def _check_params(self) -> None:
+        if any(self._param(p) is None for p in PARAMS_NEEDED):
+            return
+        a, g = self.cfg.params.airframe, self.cfg.guidance
+        roll_lim = self._param("ROLL_LIMIT_DEG")
+        need = self.cfg.required_bank_deg()
+        if roll_lim < need:
+            self.refuse(f"ROLL_LIMIT_DEG {roll_lim:g} < {need:.1f} deg needed (omega_max {a.omega_max_radps:g} rad/s "
+                        f"at v_max {a.v_max_mps:g} + wind margin {g.wind_margin_mps:g} m/s)")
+            return
+        lo, hi = self._param("AIRSPEED_MIN"), self._param("AIRSPEED_MAX")
+        if not (lo <= a.v_min_mps and a.v_max_mps <= hi):
+            self.refuse(f"AIRSPEED_MIN..AIRSPEED_MAX = {lo:g}..{hi:g} m/s does not contain "
+                        f"[v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}]")
+            return
+        self.roll_limit_rad = math.radians(min(roll_lim, g.max_bank_deg))
+        wp = self.params.get("WP_LOITER_RAD")
+        self.phase = Phase.STANDBY
+        self.logs.decision(self.t_ap, "ready", None,
+                           f"ROLL_LIMIT_DEG {roll_lim:g} (need {need:.1f}), airspeed {lo:g}..{hi:g}, "
+                           f"WP_LOITER_RAD {wp}; bank cap {math.degrees(self.roll_limit_rad):.1f} deg")
+        self.say("ready")
+        if self.ap_mode == GUIDED:
+            self.engage("autopilot in GUIDED")
+        elif self.want_engage:
+            self._request_guided()
+
+    def _request_guided(self) -> None:
+        self.engage_requested = True
+        self.logs.decision(self.t_ap, "engage_requested", None, "--engage: asking for GUIDED (DO_SET_MODE)")
+
+        def result(r: int) -> None:
+            self.engage_requested = False
+            if r == 0:
+                self.ap_mode = GUIDED
+                if self.phase is Phase.STANDBY:
+                    self.engage("GUIDED accepted (--engage)")
+            else:
+                self.logs.decision(self.t_ap, "engage_refused", None, f"DO_SET_MODE GUIDED: {RESULT_NAMES.get(r, r)}")
+
+        self._command(mavlink.MAV_CMD_DO_SET_MODE,
+                      lambda: self.link.command_long(mavlink.MAV_CMD_DO_SET_MODE,
+                                                     mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED), result)
+
+    def _ack(self, m) -> None:
+        if m.target_system not in (0, self.vid):
+            return
+        cmd, res = m.command, m.result
+        if res == mavlink.MAV_RESULT_IN_PROGRESS:
+            return
+        p = self.pending.pop(cmd, None)
+        label = CMD_NAMES.get(cmd, str(cmd))
+        if res != mavlink.MAV_RESULT_ACCEPTED:
+            self.logs.decision(self.t_ap, "command_refused", self._mode_name(), f"{label}: {RESULT_NAMES.get(res, res)}")
+            self.say(f"{label} {RESULT_NAMES.get(res, res)}", mavlink.MAV_SEVERITY_WARNING)
+        elif p is not None:
+            self.logs.decision(self.t_ap, "command_ack", self._mode_name(), f"{label}: ACCEPTED")
+        if p is not None and p.on_result:
+            p.on_result(res)
+
+    # ------------------------------------------------------------------ engagement
+    def engage(self, why: str) -> None:
+        self.phase = Phase.ENGAGED
+        self.law = CoordinationLaw(self.vid, self.cfg.params)   # every engagement starts the law afresh
+        self.last_cmd = None
+        self.published = False
+        self.speed_gate.reset()
+        self.reposition_timer.reset()
+        self.state_timer.reset()
+        self.last_tick_t = None
+        self.engaged_at = self.t_ap
+        self.logs.decision(self.t_ap, "engaged", None, why)
+        self.logs.engage(self.t_ap, self.vid, {"airframe": asdict(self.cfg.params.airframe),
+                                               "circle": {"radius_m": self.cfg.params.circle.radius_m},
+                                               "coordination": asdict(self.cfg.params.coordination)})
+        self.say("engaged: " + why)
+        alt = self.cfg.mission.alt_m
+        self._command(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+                      lambda: self.link.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+                                                    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                                    p3=self.cfg.guidance.climb_rate_mps, z=alt))
+
+    def disengage(self, why: str) -> None:
+        self.phase = Phase.STANDBY
+        mode = self._mode_name()
+        self.law = None
+        self.pending.pop(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, None)
+        self.pending.pop(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, None)
+        self.pending.pop(mavlink.MAV_CMD_DO_REPOSITION, None)
+        self.logs.decision(self.t_ap, "disengaged", mode, why)
+        self.say("disengaged: " + why, mavlink.MAV_SEVERITY_WARNING)
+
+    # ------------------------------------------------------------------ telemetry -> tick
+    def _position(self, m, now: float) -> None:
+        t = m.time_boot_ms / 1000.0
+        if self.t_ap is not None:
+            if t < self.t_ap - 1e-3:
+                self.logs.decision(t, "clock_fault", self._mode_name(),
+                                   f"autopilot clock went back {self.t_ap:.3f} -> {t:.3f} s (reboot?)")
+                self.t_ap = t
+                self.last_tick_t = None
+                if self.phase in (Phase.ENGAGED, Phase.HOLD):
+                    self.disengage("autopilot clock went back")
+                return
+            if t <= self.t_ap:
+                self.stale += 1
+                return   # clock stopped (or a duplicate): no new state, no tick
+        lat, lon = m.lat / 1e7, m.lon / 1e7
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180) or (m.lat == 0 and m.lon == 0):
+            self.stale += 1
+            return
+        self.t_ap = t
+        self.gpi, self.gpi_wall = m, now
+        self.last_tel_wall = now
+        if self.phase is Phase.HOLD:
+            self.phase = Phase.ENGAGED
+            self.logs.decision(t, "link_restored", self._mode_name(), "telemetry back, still GUIDED: commanding")
+            self.say("link restored")
+        if self.phase is not Phase.ENGAGED:
+            return
+        if self.last_tick_t is not None and t - self.last_tick_t < 0.9 / self.cfg.guidance.rate_hz:
+            return
+        self.last_tick_t = t
+        self.tick(m, t, now)
+
+    def tick(self, m, t: float, rx_wall: float) -> None:
+        c0 = time.process_time()
+        x, y, _ = enu_from_geodetic(m.lat / 1e7, m.lon / 1e7, 0.0, self.cfg.origin)
+        vn, ve = m.vx / 100.0, m.vy / 100.0
+        course, vg = course_and_speed(vn, ve)
+        heading = yaw_to_theta(self.yaw_rad) if self.yaw_rad is not None else course
+        if vg < 1.0:
+            course = heading
+        own = OwnState(x, y, course, vg)
+        self.bus.poll(t)
+        for ev in self.bus.drain_events():
+            self.logs.decision(t, ev.kind, self._mode_name(), ev.detail, peer=ev.uav_id)
+        peers = self.bus.peers(t)
+        cmd = self.law.update(own, peers, t)
+        phi = clamp_bank(bank_for_course_rate(vg, cmd.omega_radps, wrap_pi(course - heading)), self.roll_limit_rad)
+        t_ms = m.time_boot_ms
+        self.link.attitude_target(t_ms, roll_quaternion(phi), ATTITUDE_TYPE_MASK)
+        self.latencies_s.append(self.clock() - rx_wall)
+        changed = self.last_cmd is None or cmd.mode is not self.last_cmd.mode
+        if cmd.transitioned or changed:
+            self.logs.decision(t, "transition", cmd.mode.name, cmd.reason, own=own_row(own), peers=peer_rows(peers),
+                               cmd=[cmd.v_mps, cmd.omega_radps])
+            if changed:
+                self.say(f"{cmd.mode.name}: {cmd.reason}")
+        if changed or self.state_timer.due(t):
+            self.link.named_value_int("ORB_ST", int(cmd.mode), t_ms)
+        self.last_cmd = cmd
+        v = self.speed_gate.due(cmd.v_mps, t)
+        if v is not None:
+            self._command(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED,
+                          lambda v=v: self.link.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, p1=0, p2=v, p3=0),
+                          lambda r, t=t: None if r == 0 else self.speed_gate.refused(t))
+        if self.reposition_timer.due(t):
+            self._reposition(x, y, course)
+        if math.isfinite(cmd.anchor_x_m) and math.isfinite(cmd.anchor_y_m):
+            try:
+                self.bus.publish(time_s=t, x_m=x, y_m=y, theta_rad=course, mode=cmd.mode, anchor_x_m=cmd.anchor_x_m,
+                                 anchor_y_m=cmd.anchor_y_m, slot_rad=cmd.slot_rad, v_mps=min(vg, 200.0),
+                                 lat_deg=m.lat / 1e7, lon_deg=m.lon / 1e7, alt_msl_m=m.alt / 1000.0,
+                                 relative_alt_m=m.relative_alt / 1000.0, vn_mps=vn, ve_mps=ve, vd_mps=m.vz / 100.0,
+                                 heading_deg=None if m.hdg == 65535 else m.hdg / 100.0, force=not self.published)
+                self.published = True
+            except PeerBusError as exc:
+                self.logs.decision(t, "publish_failed", cmd.mode.name, str(exc))
+        self.logs.tick(t, own, peers, cmd, phi)
+        self.ticks += 1
+        self.tick_cpu_s.append(time.process_time() - c0)
+        if len(self.latencies_s) > 200_000:
+            del self.latencies_s[:100_000], self.tick_cpu_s[:100_000]
+
+    def _reposition(self, x: float, y: float, course: float) -> None:
+        """Fallback loiter point: the centre of our current right (clockwise) loiter circle of radius
+        R_l, so if the attitude override times out, the autopilot keeps turning the way the law
+        loiters, inside the 2 R_l safety circle about where it began."""
+        cx, cy = right_loiter_centre(x, y, course, self.loiter_radius_m)
+        lat, lon, _ = geodetic_from_enu(cx, cy, 0.0, self.cfg.origin)
+        r = self.loiter_radius_m
+        alt = self.cfg.mission.alt_m
+        self._command(mavlink.MAV_CMD_DO_REPOSITION,
+                      lambda: self.link.command_int(mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                                    p1=-1, p2=0, p3=r, p4=0, x=round(lat * 1e7), y=round(lon * 1e7),
+                                                    z=alt))
+
+    # ------------------------------------------------------------------ end
+    def stats(self) -> dict:
+        cpu = time.process_time() - self.cpu0
+        return {"ticks": self.ticks, "stale_positions": self.stale,
+                "latency_p50_ms": None if not self.latencies_s else round(1e3 * _percentile(self.latencies_s, 0.5), 3),
+                "latency_p99_ms": None if not self.latencies_s else round(1e3 * _percentile(self.latencies_s, 0.99), 3),
+                "tick_cpu_p50_ms": None if not self.tick_cpu_s else round(1e3 * _percentile(self.tick_cpu_s, 0.5), 3),
+                "process_cpu_s": round(cpu, 3),
+                "process_cpu_per_tick_ms": round(1e3 * cpu / self.ticks, 3) if self.ticks else None,
+                "rx_frames": self.link.rx_frames, "bad_frames": self.link.bad_frames, "tx_frames": self.link.tx_frames,
+                "peer_rejections": self.bus.rejections(), "peers_sent": self.bus.sent,
+                "t_engaged_s": self.engaged_at, "t_last_s": self.t_ap}
+
+    def close(self) -> None:
+        self.logs.decision(self.t_ap, "stats", self._mode_name(), "", **self.stats())
+        self.logs.decision(self.t_ap, "stop", self._mode_name(), self.refusal or "stopped", phase=self.phase.value)
+        self.link.close()
+        self.bus.close()
+        self.logs.close()
+
+
+# ----------------------------------------------------------------------------- CLI
+
+def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    p.add_argument("--config", required=True, help="vehicle YAML, or a swarm YAML with --id")
+    p.add_argument("--id", type=int, default=None, help="vehicle id (sysid) in a swarm file")
+    p.add_argument("--autopilot", default=None,
+                   help="autopilot connection: udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyAMA0,921600 "
+                        "(default: vehicle.autopilot of the config)")
+    p.add_argument("--peers", default=None, help="peer bus URI (default: peers.uri of the config)")
+    p.add_argument("--engage", action="store_true", help="ask the autopilot for GUIDED once ready")
+    p.add_argument("--log-dir", default=None, help="write decisions.jsonl, inputs.jsonl and autopilot.tlog here")
+    p.add_argument("--connect-timeout-s", type=float, default=60.0,
+                   help="give up when no autopilot heartbeat arrives within this (wall s; default 60)")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = load_vehicle_config(args.config, args.id)
+    uri = args.autopilot or cfg.autopilot_uri
+    if uri is None:
+        raise ConfigError("--autopilot", "no autopilot connection given", "add --autopilot or vehicle.autopilot")
+    from .link import parse_autopilot_uri
+    parse_autopilot_uri(uri)
+    comp = Companion(cfg, uri, args.peers, args.engage, args.log_dir, args.connect_timeout_s)
+
+    def _stop(signum, frame):  # noqa: ARG001
+        comp.stop_requested = True
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return comp.run()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="orbit companion", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return run(args)
+    except ConfigError as exc:
+        sys.stderr.write(f"orbit companion: error: {exc}\n")
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

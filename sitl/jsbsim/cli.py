@@ -1,0 +1,147 @@
+"""``orbit sitl SCENARIO.yaml [...]``: JSBSim fixed-wing aircraft speaking MAVLink like ArduPlane.
+
+``add_arguments(parser)`` and ``run(args) -> int`` are wired as the ``sitl`` subcommand; try it
+alone with ``python -m sitl.jsbsim.cli``.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import time
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"{text!r} is not HOST:PORT (e.g. 127.0.0.1:14550)")
+    return host, int(port)
+
+
+def _param(text: str) -> tuple[int | None, str, float]:
+    """``NAME=VALUE`` or ``ID:NAME=VALUE``."""
+    left, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"{text!r}: write NAME=VALUE or ID:NAME=VALUE")
+    uid: int | None = None
+    if ":" in left:
+        ids, _, left = left.partition(":")
+        if not ids.strip().isdigit():
+            raise argparse.ArgumentTypeError(f"{text!r}: the UAV id before ':' must be an integer")
+        uid = int(ids)
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: VALUE must be a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r}: VALUE must be finite")
+    return uid, left.strip().upper(), v
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", nargs="?", default=None,
+                        help="scenario YAML (default: the bundled paper scenario)")
+    parser.add_argument("--speedup", type=float, default=1.0,
+                        help="sim seconds per wall second (default 1; 0 = as fast as possible)")
+    parser.add_argument("--wind-mps", type=float, default=None, help="steady wind speed, m/s (overrides the scenario)")
+    parser.add_argument("--wind-from-deg", type=float, default=None,
+                        help="direction the wind blows FROM, degrees clockwise from North")
+    parser.add_argument("--turbulence", type=float, default=None, help="Dryden turbulence severity 0..7")
+    parser.add_argument("--seed", type=int, default=None, help="turbulence seed")
+    parser.add_argument("--base-port", type=int, default=5760,
+                        help="UDP port of the first aircraft; aircraft i uses base+10*i (default 5760)")
+    parser.add_argument("--out", type=_host_port, action="append", default=[], metavar="HOST:PORT",
+                        help="also push every aircraft's telemetry to HOST:PORT (repeatable)")
+    parser.add_argument("--mode", default="LOITER", help="start mode (name or ArduPlane number; default LOITER)")
+    parser.add_argument("--param", type=_param, action="append", default=[], metavar="[ID:]NAME=VALUE",
+                        help="set a parameter at start for every aircraft, or for UAV ID (repeatable)")
+    parser.add_argument("--out-dir", default=None, help="write DIR/truth.csv")
+    parser.add_argument("--sample-s", type=float, default=0.5, help="truth sample period, s of sim time")
+    parser.add_argument("--duration-s", type=float, default=None, help="stop after this much sim time")
+    parser.add_argument("--physics-hz", type=float, default=120.0, help="JSBSim rate (default 120)")
+
+
+def _err(text: str) -> int:
+    print(f"orbit sitl: error: {text}", file=sys.stderr)
+    return 2
+
+
+def run(args: argparse.Namespace) -> int:
+    from companion.params import ConfigError
+    from companion.scenario import load_scenario
+
+    from .server import SitlError, SitlServer, WindSpec
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ConfigError as exc:
+        return _err(str(exc))
+    w = scenario.wind
+    wind = WindSpec(w.speed_mps if args.wind_mps is None else args.wind_mps,
+                    w.from_deg if args.wind_from_deg is None else args.wind_from_deg % 360.0,
+                    w.turbulence if args.turbulence is None else args.turbulence,
+                    w.seed if args.seed is None else args.seed)
+    if not (math.isfinite(wind.speed_mps) and wind.speed_mps >= 0):
+        return _err(f"--wind-mps {wind.speed_mps}: must be a finite speed >= 0 (fix: e.g. --wind-mps 5)")
+    if not (0 <= wind.turbulence <= 7):
+        return _err(f"--turbulence {wind.turbulence}: must be a Dryden severity 0..7 (fix: use 0 to 7)")
+    if not 1 <= args.base_port <= 65535 - 10 * (len(scenario.uavs) - 1):
+        return _err(f"--base-port {args.base_port}: out of range for {len(scenario.uavs)} aircraft (fix: e.g. 5760)")
+    if not (math.isfinite(args.speedup) and args.speedup >= 0):
+        return _err(f"--speedup {args.speedup}: must be >= 0 (fix: 1 for real time, 0 for max speed)")
+    if args.duration_s is not None and not args.duration_s > 0:
+        return _err(f"--duration-s {args.duration_s}: must be > 0 (fix: e.g. --duration-s 600)")
+    p_all: dict[str, float] = {}
+    p_id: dict[int, dict[str, float]] = {}
+    for uid, name, value in args.param:
+        (p_all if uid is None else p_id.setdefault(uid, {}))[name] = value
+    try:
+        server = SitlServer(scenario, speedup=args.speedup, base_port=args.base_port, wind=wind, params=p_all,
+                            params_by_id=p_id, mode=args.mode, out_dir=args.out_dir, sample_s=args.sample_s,
+                            outs=args.out, duration_s=args.duration_s, physics_hz=args.physics_hz)
+        server.build()
+    except (SitlError, ConfigError) as exc:
+        return _err(str(exc))
+    except OSError as exc:
+        return _err(f"--out-dir {args.out_dir}: {exc.strerror} (fix: give a writable folder)")
+
+    print(f"orbit sitl: {len(server.vehicles)} JSBSim aircraft (orbit_trainer), scenario {scenario.name}, "
+          f"speedup {args.speedup:g}, wind {wind.speed_mps:g} m/s from {wind.from_deg:g} deg, turbulence {wind.turbulence:g}")
+    print(f"{'UAV':>4} {'SYSID':>5}  {'ENDPOINT (udpin)':<22} {'MODE':<8}")
+    for uid, sysid, ep, mode in server.endpoints():
+        print(f"{uid:>4} {sysid:>5}  {ep:<22} {mode:<8}")
+    print("connect e.g. with  mavutil.mavlink_connection('udpout:" + server.endpoints()[0][2] + "')   Ctrl-C stops")
+    sys.stdout.flush()
+
+    def _stop(signum, frame):  # noqa: ARG001
+        server.request_stop()
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    wall0 = time.monotonic()
+    try:
+        server.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        server.stop()
+    wall = time.monotonic() - wall0
+    print(f"orbit sitl: stopped at t={server.t_s:.1f} s sim after {wall:.1f} s wall "
+          f"(achieved {server.t_s / wall if wall > 0 else 0:.1f}x)")
+    bad = [v.uav_id for v in server.vehicles if not v.model.healthy]
+    if bad:
+        print(f"orbit sitl: warning: the model of UAV(s) {bad} diverged (non-finite state)", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="orbit sitl", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    return run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
