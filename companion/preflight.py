@@ -42,6 +42,8 @@ class Readout:
 
     vehicle_id: int
     heartbeat: object | None = None
+    #: the autopilot sysid actually answering on this link (another than vehicle_id: a misconfiguration)
+    found_sysid: int | None = None
     params: dict[str, float] = field(default_factory=dict)
     gps: object | None = None
     sys_status: object | None = None
@@ -63,6 +65,8 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
         t0 = time.monotonic()
         next_hb = next_req = 0.0
         asked: dict[str, float] = {}
+        others: set[int] = set()
+        target = vehicle_id
         while time.monotonic() - t0 < timeout_s:
             now = time.monotonic()
             if now >= next_hb:
@@ -79,8 +83,14 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
                         asked[name] = now
                 next_req = now + 1.0
             link.wait(0.05)
+            if r.heartbeat is None and others and now - t0 > 2.0:
+                target = min(others)             # another autopilot answers here: read it, report it
+                link.target_sysid = target
             for m in link.recv_all():
-                if m.get_srcSystem() != vehicle_id or m.get_srcComponent() != 1:
+                if m.get_type() == "HEARTBEAT" and m.get_srcSystem() != vehicle_id \
+                        and is_autopilot_heartbeat(m, m.get_srcSystem()):
+                    others.add(m.get_srcSystem())
+                if m.get_srcSystem() != target or m.get_srcComponent() != 1:
                     continue
                 r.frames += 1
                 try:
@@ -90,8 +100,9 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
                     pass
                 t = m.get_type()
                 if t == "HEARTBEAT":
-                    if is_autopilot_heartbeat(m, vehicle_id) or r.heartbeat is None:
+                    if is_autopilot_heartbeat(m, target):
                         r.heartbeat = m
+                        r.found_sysid = target
                 elif t == "PARAM_VALUE":
                     name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else m.param_id.decode().rstrip("\x00")
                     if math.isfinite(m.param_value):
@@ -127,9 +138,12 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
     a = cfg.params.airframe
     hb = r.heartbeat
     if hb is None:
-        add("AUTOPILOT_TYPE", FAIL, f"no heartbeat from sysid {cfg.vehicle_id} component 1",
+        add("AUTOPILOT_TYPE", FAIL, f"no autopilot heartbeat on this link",
             "check the link URI, baud rate and the autopilot's SYSID_THISMAV")
         return items
+    if r.found_sysid != cfg.vehicle_id:
+        add("SYSID_UNIQUE", FAIL, f"the autopilot on this link is sysid {r.found_sysid}, not vehicle.id {cfg.vehicle_id}",
+            f"set SYSID_THISMAV {cfg.vehicle_id} on it (and reboot), or fix the config's id")
     if hb.type != mavlink.MAV_TYPE_FIXED_WING or hb.autopilot != mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
         add("AUTOPILOT_TYPE", FAIL, f"MAV_TYPE {hb.type}, autopilot {hb.autopilot}: not an ArduPilot fixed wing",
             "fly ArduPlane on a fixed-wing airframe")
@@ -140,7 +154,7 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
     if missing:
         add("PARAMS", FAIL, "parameters not read: " + ", ".join(missing), "check the link; retry")
     sysid = p.get("SYSID_THISMAV")
-    if sysid is not None and int(sysid) != cfg.vehicle_id:
+    if sysid is not None and int(sysid) != cfg.vehicle_id and r.found_sysid == cfg.vehicle_id:
         add("SYSID_UNIQUE", FAIL, f"SYSID_THISMAV {int(sysid)} != vehicle.id {cfg.vehicle_id}",
             "set SYSID_THISMAV to the companion config's vehicle.id")
     need_bank = cfg.required_bank_deg()
@@ -253,13 +267,13 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
 
 
 def check_swarm(readouts: list[Readout], configs: list) -> list[Item]:
-    sysids = [int(r.params["SYSID_THISMAV"]) for r in readouts if "SYSID_THISMAV" in r.params]
+    sysids = [r.found_sysid for r in readouts if r.found_sysid is not None]
     dup = sorted({s for s in sysids if sysids.count(s) > 1})
     if dup:
-        return [Item("SYSID_UNIQUE", FAIL, f"duplicate SYSID_THISMAV {dup} across the swarm",
+        return [Item("SYSID_UNIQUE", FAIL, f"duplicate system id {dup} across the swarm",
                      "give each autopilot its own SYSID_THISMAV = its vehicle.id")]
     if len(sysids) < len(readouts):
-        return [Item("SYSID_UNIQUE", FAIL, "SYSID_THISMAV not read on every aircraft", "check the links")]
+        return [Item("SYSID_UNIQUE", FAIL, "no autopilot heard on some links", "check the links")]
     return [Item("SYSID_UNIQUE", PASS, f"{len(sysids)} unique system ids: {sorted(sysids)}")]
 
 
@@ -318,6 +332,8 @@ def run(args) -> int:
 
     if args.swarm:
         ids = swarm_ids_of(args.swarm)
+        if not ids:
+            raise ConfigError("vehicles", "lists no vehicle", "list each vehicle as {id, autopilot}")
         configs = [load_vehicle_config(args.swarm, i) for i in ids]
     else:
         cfg = load_vehicle_config(args.config)

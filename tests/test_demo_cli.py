@@ -8,12 +8,7 @@ import yaml
 from companion.demo import auto_scale, scale_scenario
 from companion.scenario import load_scenario
 
-SMALL = {"name": "demo2", "circle": {"center_m": [0, 0], "radius_m": 400.0},
-         "airframe": {"v_c_mps": 18.0, "v_min_mps": 15.0, "v_max_mps": 22.0, "omega_max_radps": 0.15, "r_uav_m": 2.0},
-         "coordination": {"clearance_c": 2.0, "safety_distance_m": 10.0},
-         "sim": {"t_max_s": 400},
-         "uavs": [{"id": 1, "x_m": 900.0, "y_m": 100.0, "theta_deg": 90.0},
-                  {"id": 2, "x_m": -200.0, "y_m": -900.0, "theta_deg": 180.0}]}
+from tests.conftest import SMALL_DEMO as SMALL
 
 
 def orbit(*args, timeout=240):
@@ -21,15 +16,13 @@ def orbit(*args, timeout=240):
                           timeout=timeout)
 
 
-def test_that_the_demo_flies_a_small_scenario_and_writes_the_simulate_outputs(tmp_path):
-    (tmp_path / "s.yaml").write_text(yaml.safe_dump(SMALL))
-    r = orbit("demo", str(tmp_path / "s.yaml"), "--speedup", "10", "--out", str(tmp_path / "out"),
-              "--settle-s", "20", "--no-plots", "--quiet")
+def test_that_the_demo_flies_a_small_scenario_and_writes_the_simulate_outputs(recorded_demo):
+    out, r = recorded_demo
     assert r.returncode == 0, r.stdout + r.stderr
-    summ = json.loads((tmp_path / "out" / "summary.json").read_text())
+    summ = json.loads((out / "summary.json").read_text())
     assert summ["run"]["converged"] and summ["run"]["bound_violations"] == 0
     assert summ["run"]["scale_k"] == 1.0
-    head = (tmp_path / "out" / "trajectory.csv").read_text().splitlines()[0]
+    head = (out / "trajectory.csv").read_text().splitlines()[0]
     assert head == "t,id,x,y,theta,v,omega,state"
     assert "CONVERGED" in r.stdout
 

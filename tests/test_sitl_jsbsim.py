@@ -440,5 +440,6 @@ def test_that_cli_runs_for_a_duration_and_writes_truth(tmp_path):
                               "--out-dir", str(tmp_path), "--wind-mps", "3", "--turbulence", "2", "--seed", "4"])
     assert cli.run(args) == 0
     rows = (tmp_path / "truth.csv").read_text().splitlines()
-    assert len(rows) == 1 + 3 * 11          # t = 0, 0.5, ... 5.0
+    n = len(__import__("companion.scenario", fromlist=["load_scenario"]).load_scenario(None).uavs)
+    assert len(rows) == 1 + n * 11          # t = 0, 0.5, ... 5.0 for each of the bundled scenario's UAVs
     assert rows[1].startswith("0.000,1,3000.000,1600.000,")
