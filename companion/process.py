@@ -398,6 +398,8 @@ class Companion:
         self.pending.pop(mavlink.MAV_CMD_DO_REPOSITION, None)
         self.logs.decision(self.t_ap, "disengaged", mode, why)
         self.say("disengaged: " + why, mavlink.MAV_SEVERITY_WARNING)
+        # ORB_ST -1: "not engaged" (ground stations and the SITL truth stop showing a law state)
+        self.link.named_value_int("ORB_ST", -1, int((self.t_ap or 0.0) * 1000))
 
     # ------------------------------------------------------------------ telemetry -> tick
     def _position(self, m, now: float) -> None:

@@ -261,7 +261,7 @@ class MavlinkFace:
         if t == "HEARTBEAT":
             return
         if t == "SET_ATTITUDE_TARGET":
-            if msg.target_system != self.v.sysid:
+            if not self._for_me(msg.target_system, msg.target_component):
                 return
             inv = (msg.type_mask ^ 0xFF) & 0xFF
             att = inv & 0b10000111
@@ -275,8 +275,11 @@ class MavlinkFace:
         if t == "NAMED_VALUE_INT":
             if msg.get_srcSystem() == self.v.sysid:
                 name = msg.name.decode(errors="replace") if isinstance(msg.name, bytes) else str(msg.name)
-                if name.rstrip("\x00") == "ORB_ST" and 0 <= msg.value < len(ORB_STATES):
-                    self.v.companion_state = ORB_STATES[msg.value]
+                if name.rstrip("\x00") == "ORB_ST":
+                    if 0 <= msg.value < len(ORB_STATES):
+                        self.v.companion_state = ORB_STATES[msg.value]
+                    elif msg.value == -1:          # the companion disengaged
+                        self.v.companion_state = ""
             return
         if t == "SET_MODE":
             if msg.target_system == self.v.sysid and msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
