@@ -443,3 +443,24 @@ def test_that_cli_runs_for_a_duration_and_writes_truth(tmp_path):
     n = len(__import__("companion.scenario", fromlist=["load_scenario"]).load_scenario(None).uavs)
     assert len(rows) == 1 + n * 11          # t = 0, 0.5, ... 5.0 for each of the bundled scenario's UAVs
     assert rows[1].startswith("0.000,1,3000.000,1600.000,")
+
+
+def test_that_processes_split_the_swarm_keep_the_ports_and_merge_the_truth(tmp_path):
+    """`orbit sitl --processes 2`: two children, each serving its block on the ports of the
+    one-process layout; one truth.csv with every aircraft."""
+    import subprocess
+    import sys as _sys
+    from companion.scenario import load_scenario
+    n = len(load_scenario(None).uavs)
+    base = _free_base(n)
+    r = subprocess.run([_sys.executable, "-m", "sitl.jsbsim.cli", "--processes", "2", "--speedup", "0",
+                        "--duration-s", "5", "--base-port", str(base), "--out-dir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    endpoints = sorted(int(line.split()[2].rsplit(":", 1)[1]) for line in r.stdout.splitlines()
+                       if line.strip() and line.split()[0].isdigit() and "127.0.0.1:" in line)
+    assert endpoints == [base + 10 * i for i in range(n)]
+    rows = (tmp_path / "truth.csv").read_text().splitlines()
+    assert rows[0] == "t,id,x,y,theta,v,omega,state"
+    assert len(rows) == 1 + n * 11
+    assert sorted(int(x.split(",")[1]) for x in rows[1:] if x.startswith("0.000,")) == list(range(1, n + 1))

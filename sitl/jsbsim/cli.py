@@ -60,6 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sample-s", type=float, default=0.5, help="truth sample period, s of sim time")
     parser.add_argument("--duration-s", type=float, default=None, help="stop after this much sim time")
     parser.add_argument("--physics-hz", type=float, default=120.0, help="JSBSim rate (default 120)")
+    parser.add_argument("--processes", type=int, default=1,
+                        help="split the aircraft over P processes (contiguous blocks; ports unchanged; default 1)")
+    parser.add_argument("--part", default=None, help=argparse.SUPPRESS)   # K/P: one child of --processes
 
 
 def _err(text: str) -> int:
@@ -92,6 +95,15 @@ def run(args: argparse.Namespace) -> int:
         return _err(f"--speedup {args.speedup}: must be >= 0 (fix: 1 for real time, 0 for max speed)")
     if args.duration_s is not None and not args.duration_s > 0:
         return _err(f"--duration-s {args.duration_s}: must be > 0 (fix: e.g. --duration-s 600)")
+    if not 1 <= args.processes <= max(1, len(scenario.uavs)):
+        return _err(f"--processes {args.processes}: must be 1..{len(scenario.uavs)} (fix: e.g. --processes 2)")
+    if args.processes > 1 and args.part is None:
+        return _run_parts(args, len(scenario.uavs))
+    only, truth_name = None, "truth.csv"
+    if args.part is not None:
+        k, n = (int(x) for x in args.part.split("/"))
+        only = _block(len(scenario.uavs), k, n)
+        truth_name = f"truth-part{k}.csv"
     p_all: dict[str, float] = {}
     p_id: dict[int, dict[str, float]] = {}
     for uid, name, value in args.param:
@@ -99,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         server = SitlServer(scenario, speedup=args.speedup, base_port=args.base_port, wind=wind, params=p_all,
                             params_by_id=p_id, mode=args.mode, out_dir=args.out_dir, sample_s=args.sample_s,
-                            outs=args.out, duration_s=args.duration_s, physics_hz=args.physics_hz)
+                            outs=args.out, duration_s=args.duration_s, physics_hz=args.physics_hz,
+                            only_indices=only, truth_name=truth_name)
         server.build()
     except (SitlError, ConfigError) as exc:
         return _err(str(exc))
@@ -134,6 +147,65 @@ def run(args: argparse.Namespace) -> int:
     if bad:
         print(f"orbit sitl: warning: the model of UAV(s) {bad} diverged (non-finite state)", file=sys.stderr)
     return 0
+
+
+def _block(n: int, k: int, parts: int) -> range:
+    """Aircraft indices of part k of ``parts`` (contiguous, sizes differing by at most one)."""
+    lo = k * n // parts
+    return range(lo, (k + 1) * n // parts)
+
+
+def _run_parts(args: argparse.Namespace, n: int) -> int:
+    """``--processes P``: one child process per block of aircraft, each paced by its own sim clock at
+    the same speedup (like several ArduPilot SITL instances); their truth files merged at the end."""
+    import csv
+    import subprocess
+    from pathlib import Path
+
+    base = [sys.executable, "-m", "sitl.jsbsim.cli"]
+    # rebuild the child's arguments from the parsed ones (the parent may have been called as `orbit sitl`)
+    child = ([args.scenario] if args.scenario else []) + ["--speedup", str(args.speedup), "--base-port",
+                                                          str(args.base_port), "--mode", str(args.mode),
+                                                          "--sample-s", str(args.sample_s),
+                                                          "--physics-hz", str(args.physics_hz)]
+    for opt, val in (("--wind-mps", args.wind_mps), ("--wind-from-deg", args.wind_from_deg),
+                     ("--turbulence", args.turbulence), ("--seed", args.seed), ("--out-dir", args.out_dir),
+                     ("--duration-s", args.duration_s)):
+        if val is not None:
+            child += [opt, str(val)]
+    for host, port in args.out:
+        child += ["--out", f"{host}:{port}"]
+    for uid, name, value in args.param:
+        child += ["--param", (f"{uid}:" if uid is not None else "") + f"{name}={value!r}"]
+    procs = [subprocess.Popen(base + child + ["--part", f"{k}/{args.processes}"]) for k in range(args.processes)]
+
+    def _stop(signum, frame):  # noqa: ARG001
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        codes = [p.wait() for p in procs]
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _stop(None, None)
+    if args.out_dir is not None:
+        out = Path(args.out_dir)
+        rows = []
+        for k in range(args.processes):
+            f = out / f"truth-part{k}.csv"
+            if f.is_file():
+                with open(f, newline="") as fh:
+                    r = csv.reader(fh)
+                    next(r, None)
+                    rows.extend(r)
+        rows.sort(key=lambda r: (float(r[0]), int(r[1])))
+        with open(out / "truth.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t", "id", "x", "y", "theta", "v", "omega", "state"])
+            w.writerows(rows)
+    return max(codes)
 
 
 def main(argv: list[str] | None = None) -> int:

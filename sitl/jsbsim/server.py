@@ -185,8 +185,13 @@ class SitlServer:
                  params_by_id: Mapping[int, Mapping[str, float]] | None = None,
                  mode: str | int = "LOITER", out_dir: str | Path | None = None, sample_s: float = 0.5,
                  outs: Iterable[tuple[str, int]] = (), duration_s: float | None = None,
-                 physics_hz: float = 120.0, loop_div: int = 3, settle_s: float = 15.0, host: str = "127.0.0.1"):
+                 physics_hz: float = 120.0, loop_div: int = 3, settle_s: float = 15.0, host: str = "127.0.0.1",
+                 only_indices: Iterable[int] | None = None, truth_name: str = "truth.csv"):
         self.scenario = scenario
+        #: fly only these aircraft (scenario order, 0-based; ports stay base + 10 i): one part of a
+        #: swarm split over processes (``orbit sitl --processes P``)
+        self.only = None if only_indices is None else frozenset(only_indices)
+        self.truth_name = truth_name
         self.speedup = float(speedup)
         if not (self.speedup >= 0):
             raise SitlError(f"--speedup {speedup}: must be >= 0 (fix: use 1 for real time, 0 for max speed)")
@@ -243,6 +248,8 @@ class SitlServer:
         socks: list[MavlinkFace] = []
         try:
             for i, uav in enumerate(self.scenario.uavs):
+                if self.only is not None and i not in self.only:
+                    continue
                 p = dict(self._params_all)
                 p.update(self._params_by_id.get(uav.id, {}))
                 sysid = int(p.get("SYSID_THISMAV", uav.id))
@@ -264,7 +271,7 @@ class SitlServer:
             raise
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            self._csv_file = open(self.out_dir / "truth.csv", "w", newline="")
+            self._csv_file = open(self.out_dir / self.truth_name, "w", newline="")
             self._csv = csv.writer(self._csv_file)
             self._csv.writerow(["t", "id", "x", "y", "theta", "v", "omega", "state"])
         self._built = True
