@@ -528,7 +528,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         "(default: vehicle.autopilot of the config)")
     p.add_argument("--peers", default=None, help="peer bus URI (default: peers.uri of the config)")
     p.add_argument("--engage", action="store_true", help="ask the autopilot for GUIDED once ready")
-    p.add_argument("--log-dir", default=None, help="write decisions.jsonl, inputs.jsonl and autopilot.tlog here")
+    p.add_argument("--log-dir", default=None,
+                   help="write decisions.jsonl, inputs.jsonl and autopilot.tlog here (default logs/uav<ID>)")
     p.add_argument("--connect-timeout-s", type=float, default=60.0,
                    help="give up when no autopilot heartbeat arrives within this (wall s; default 60)")
     return p
@@ -541,7 +542,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--autopilot", "no autopilot connection given", "add --autopilot or vehicle.autopilot")
     from .link import parse_autopilot_uri
     parse_autopilot_uri(uri)
-    comp = Companion(cfg, uri, args.peers, args.engage, args.log_dir, args.connect_timeout_s)
+    log_dir = args.log_dir if args.log_dir is not None else f"logs/uav{cfg.vehicle_id}"   # always log
+    comp = Companion(cfg, uri, args.peers, args.engage, log_dir, args.connect_timeout_s)
 
     def _stop(signum, frame):  # noqa: ARG001
         comp.stop_requested = True
