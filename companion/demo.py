@@ -28,6 +28,8 @@ from pathlib import Path
 
 import yaml
 
+from sitl.ports import free_port_block, free_udp_port
+
 from .geo import geodetic_from_enu
 from .params import ConfigError, Coordination
 from .scenario import Scenario, load_scenario, parse_scenario
@@ -104,33 +106,6 @@ def swarm_dict(sc: Scenario, autopilot_uris: dict[int, str], peers_uri: str, gui
     }
 
 
-def _free_udp_port() -> int:
-    import socket
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def free_port_block(n: int, stride: int = 10) -> int:
-    """A base port such that base + stride*i (i < n) are all free UDP ports right now."""
-    import random
-    import socket
-    rng = random.Random(os.getpid() ^ int(time.time() * 1000))
-    for _ in range(200):
-        base = rng.randrange(20000, 60000 - stride * n)
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + stride * i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free block of UDP ports")
 
 
 class Swarm:
@@ -149,7 +124,7 @@ class Swarm:
         self.out.mkdir(parents=True, exist_ok=True)
         n = len(scenario.uavs)
         self.base_port = free_port_block(n)
-        self.radio_port = _free_udp_port()
+        self.radio_port = free_udp_port()
         self.sitl = SitlServer(scenario, speedup=speedup, base_port=self.base_port, out_dir=self.out,
                                sample_s=sample_s, **(sitl_kwargs or {}))
         uris = {u.id: f"udpout:127.0.0.1:{self.base_port + 10 * i}" for i, u in enumerate(scenario.uavs)}

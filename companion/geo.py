@@ -9,12 +9,14 @@ and ``alt_m`` (``alt_m`` AMSL); ``u_m`` is height above the origin.
 
 Headings: ``theta`` is the math angle (radians counter-clockwise from East) the law uses;
 ``yaw`` is the aviation angle (radians clockwise from North) MAVLink uses.
-``theta = pi/2 - yaw``, both wrapped to ``(-pi, pi]``.
+``theta = pi/2 - yaw``, both wrapped to ``[-pi, pi)``.
 """
 from __future__ import annotations
 
 import math
 from typing import Any
+
+from .geometry import wrap_pi  # one angle convention project-wide: [-pi, pi)
 
 #: WGS84 semi-major axis (m) and first eccentricity squared
 WGS84_A_M = 6378137.0
@@ -48,14 +50,6 @@ def geodetic_from_enu(e_m: float, n_m: float, u_m: float, origin: Any) -> tuple[
     lon = origin.lon_deg + math.degrees(e_m / ((r_e + h) * math.cos(math.radians(0.5 * (lat + origin.lat_deg)))))
     lon = (lon + 180.0) % 360.0 - 180.0
     return lat, lon, origin.alt_m + u_m
-
-
-def wrap_pi(angle_rad: float) -> float:
-    """Wrap an angle to (-pi, pi]."""
-    a = math.fmod(angle_rad + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
 
 
 def yaw_to_theta(yaw_rad: float) -> float:

@@ -41,3 +41,14 @@ def peer(uid, x, y, mode=Mode.CRUISE, theta=None, anchor=None, slot=float("nan")
     th = math.atan2(-y, -x) if theta is None else theta
     ax, ay = (x, y) if anchor is None else anchor
     return PeerState(uid, x, y, th, mode, ax, ay, slot)
+
+
+def wait_until(pred, timeout_s=5.0):
+    """Real-time wait for UDP delivery (not a speed assertion: generous bound, early exit)."""
+    import time
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.005)
+    return pred()

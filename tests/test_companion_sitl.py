@@ -192,7 +192,7 @@ def test_that_the_companion_refuses_a_quadrotor(tmp_path):
 
 def test_that_the_companion_refuses_an_autopilot_whose_roll_limit_is_too_low(tmp_path):
     from sitl.jsbsim.server import SitlServer
-    from companion.demo import free_port_block
+    from sitl.ports import free_port_block
     sc = scenario(uavs=FAST["uavs"][:1])
     base = free_port_block(1)
     with SitlServer(sc, speedup=SPEEDUP, base_port=base, params={"ROLL_LIMIT_DEG": 15}) as sitl:

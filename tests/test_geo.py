@@ -39,7 +39,7 @@ def test_that_flat_earth_matches_pymap3d_over_five_km():
 def test_that_yaw_and_theta_convert_both_ways(yaw_deg, theta_deg):
     th = yaw_to_theta(math.radians(yaw_deg))
     assert math.cos(th - math.radians(theta_deg)) == pytest.approx(1.0)
-    assert -math.pi < th <= math.pi
+    assert -math.pi <= th < math.pi          # the project's one convention (companion.geometry)
     yaw = theta_to_yaw(math.radians(theta_deg))
     assert math.cos(yaw - math.radians(yaw_deg)) == pytest.approx(1.0)
 
@@ -47,5 +47,5 @@ def test_that_yaw_and_theta_convert_both_ways(yaw_deg, theta_deg):
 def test_that_wrap_pi_stays_in_range():
     for a in [-10, -math.pi, 0, math.pi, 3 * math.pi, 7.5]:
         w = wrap_pi(a)
-        assert -math.pi < w <= math.pi
+        assert -math.pi <= w < math.pi          # the project's one convention (companion.geometry)
         assert math.cos(w - a) == pytest.approx(1.0)

@@ -11,6 +11,7 @@ import pytest
 from companion.peerbus import Mode, PeerBus, RelayTransport, make_transport
 from sitl import peer_radio
 from sitl.peer_radio import PeerRadio
+from tests.helpers import wait_until as wait_for
 
 NAN = float("nan")
 
@@ -22,13 +23,6 @@ def state(**over):
     return base
 
 
-def wait_for(pred, timeout_s=5.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return pred()
 
 
 def send_paced(bus, n, receivers=(), t0=0.0, **fields):

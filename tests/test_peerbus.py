@@ -20,6 +20,7 @@ from sitl.peer_radio import PeerRadio
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from tests.helpers import wait_until as wait_for
 
 KEY = bytes(range(32))
 NAN = float("nan")
@@ -75,14 +76,6 @@ def receiver(**kw):
     return PeerBus(1, t, **kw), t
 
 
-def wait_for(pred, timeout_s=5.0):
-    """Real-time wait for UDP delivery (not a speed assertion: generous bound, early exit)."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return pred()
 
 
 # ----------------------------------------------------------------------------- exchange over the relay

@@ -7,7 +7,8 @@ import sys
 import pytest
 import yaml
 
-from companion.demo import free_port_block, swarm_dict
+from companion.demo import swarm_dict
+from sitl.ports import free_port_block
 from companion.peerbus import PeerBus, make_transport
 from companion.scenario import parse_scenario
 from companion.types import Mode

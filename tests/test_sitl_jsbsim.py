@@ -20,6 +20,7 @@ from pymavlink import mavutil  # noqa: E402
 from companion.scenario import parse_scenario  # noqa: E402
 from sitl.jsbsim import cli  # noqa: E402
 from sitl.jsbsim.server import SitlServer, WindSpec  # noqa: E402
+from sitl.ports import free_port_block  # noqa: E402
 
 M = mavutil.mavlink
 G = 9.80665
@@ -27,23 +28,8 @@ SPEEDUP = 15.0
 
 
 def _free_base(n: int) -> int:
-    """A base port whose n endpoints (base + 10 i) are free now (random in 20000-40000)."""
-    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
-    for _ in range(200):
-        base = rng.randrange(20000, 40000 - 10 * n)
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + 10 * i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free ports")
+    """A base port whose n endpoints (base + 10 i) are free now."""
+    return free_port_block(n)
 
 
 def _scenario(n: int = 3, wind: dict | None = None):
