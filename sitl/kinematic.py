@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
+
+_np_hypot = np.hypot
 
 from companion.law import CoordinationLaw
 from companion.scenario import Scenario
@@ -46,8 +48,13 @@ class SimResult:
 
 def simulate(scenario: Scenario, sample_s: float | None = None,
              progress: Callable[[float, int], None] | None = None,
-             dt_s: float | None = None, t_max_s: float | None = None) -> SimResult:
-    """Fly the scenario; ``progress(t_s, n_on_circle)`` is called about once per simulated 10 s."""
+             dt_s: float | None = None, t_max_s: float | None = None,
+             record: bool = True) -> SimResult:
+    """Fly the scenario; ``progress(t_s, n_on_circle)`` is called about once per simulated 10 s.
+
+    ``record=False`` keeps no trajectory rows and no separation series (a campaign needs only the
+    transitions and the figures); what the laws decide is the same either way.
+    """
     p = scenario.params
     a = p.airframe
     dt = dt_s or scenario.sim.dt_s
@@ -62,50 +69,97 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     ths = [u.theta_rad for u in scenario.uavs]
     vs = [a.v_c_mps] * n
     laws = [CoordinationLaw(u.id, p) for u in scenario.uavs]
-    cmds = [None] * n
+    updates = [law.update for law in laws]
+    cmds: list = [None] * n
     modes = [Mode.INITIAL_LOITER] * n
     res = SimResult(scenario)
+    rows_append = res.rows.append
+    trans_append = res.transitions.append
     s_safe = p.safety_distance_m
     eps = 1e-9
+    v_lo, v_hi, w_hi = a.v_min_mps, a.v_max_mps, a.omega_max_radps
+    v_lo_e, v_hi_e, w_hi_e = v_lo - eps, v_hi + eps, w_hi + eps
+    w_lo = -w_hi
     sample_every = max(1, int(round(sample / dt)))
     progress_every = max(1, int(round(10.0 / dt)))
+    on_circle = Mode.ON_CIRCLE
+    pi, two_pi = math.pi, 2 * math.pi
+    sin, cos, hypot = math.sin, math.cos, math.hypot
+    rng = range(n)
     all_on_since = None
-    iu = np.triu_indices(n, 1) if n > 1 else None
+    # Separation: the exact minimum over every step, without measuring every pair every step.
+    # Each UAV moves at most v_max dt per step (a chord of its arc), so a pair at distance d cannot
+    # come below a threshold T for (d - T) / (2 v_max dt) steps; it is measured again only then.
+    # T = max(smallest distance so far, safety distance): no step whose minimum could set a new
+    # smallest distance or count as a violation goes unmeasured. Distances that matter are taken
+    # with numpy's hypot, as the reference does, so the figures are the same bit for bit.
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    due: dict[int, list[int]] = {0: list(range(len(pairs)))}
+    next_check = [0] * len(pairs)
+    closure = 2.0 * v_hi * dt * (1.0 + 1e-6) + 1e-6
     step = 0
     t = 0.0
-    peers: list[PeerState] = []
+    peers: _Peers = _Peers(())
     while True:
         t = step * dt
         # --- guidance: every law on the state of the step's start
-        for i in range(n):
-            c = laws[i].update(OwnState(xs[i], ys[i], ths[i], vs[i]), peers, t)
+        n_on = 0
+        for i in rng:
+            c = updates[i](OwnState(xs[i], ys[i], ths[i], vs[i]), peers, t)
             cmds[i] = c
             if c.transitioned:
-                res.transitions.append(Transition(t, ids[i], c.mode.name, c.reason))
-            modes[i] = c.mode
+                trans_append(Transition(t, ids[i], c.mode.name, c.reason))
+            mo = modes[i] = c.mode
+            if mo is on_circle:
+                n_on += 1
         # --- separation of this step's positions
+        sampled = step % sample_every == 0
+        dmin = math.inf
         if n > 1:
-            X = np.array(xs)
-            Y = np.array(ys)
-            d = np.hypot(X[:, None] - X[None, :], Y[:, None] - Y[None, :])[iu]
-            k = int(np.argmin(d))
-            dmin = float(d[k])
-            if dmin < res.min_sep_m:
-                res.min_sep_m, res.min_sep_t_s = dmin, t
-                res.min_sep_pair = (ids[iu[0][k]], ids[iu[1][k]])
-            if dmin < s_safe:
+            full = sampled and record
+            if full:
+                todo = range(len(pairs))
+                due.pop(step, None)
+            else:
+                todo = due.pop(step, ())
+            best = res.min_sep_m
+            thr = best if best > s_safe else s_safe
+            kmin, dk = -1, math.inf
+            for k in todo:
+                if not full and next_check[k] != step:
+                    continue      # a stale entry: this pair was rescheduled
+                i, j = pairs[k]
+                d = hypot(xs[i] - xs[j], ys[i] - ys[j])
+                if d <= dk + 1e-6:    # a candidate: measure it as the reference does
+                    dn = float(_np_hypot(xs[i] - xs[j], ys[i] - ys[j]))
+                    if dn < dk or (dn == dk and k < kmin):
+                        kmin, dk = k, dn
+                if thr < math.inf:
+                    nxt = step + 1 + (int((d - thr) / closure) if d > thr else 0)
+                else:
+                    nxt = step + 1
+                next_check[k] = nxt
+                lst = due.get(nxt)
+                if lst is None:
+                    due[nxt] = [k]
+                else:
+                    lst.append(k)
+            dmin = dk
+            if kmin >= 0 and dk < best:
+                res.min_sep_m, res.min_sep_t_s = dk, t
+                i, j = pairs[kmin]
+                res.min_sep_pair = (ids[i], ids[j])
+            if dk < s_safe:
                 res.violation_steps += 1
-        else:
-            dmin = math.inf
-        if step % sample_every == 0:
-            for i in range(n):
+        if sampled and record:
+            for i in rng:
                 c = cmds[i]
-                res.rows.append((t, ids[i], xs[i], ys[i], ths[i], c.v_mps, c.omega_radps, c.mode.name))
+                rows_append((t, ids[i], xs[i], ys[i], ths[i], c.v_mps, c.omega_radps, c.mode.name))
             res.separation.append((t, dmin))
         if progress is not None and step % progress_every == 0:
-            progress(t, sum(1 for mo in modes if mo is Mode.ON_CIRCLE))
+            progress(t, n_on)
         # --- stop?
-        if all(mo is Mode.ON_CIRCLE for mo in modes):
+        if n_on == n:
             if all_on_since is None:
                 all_on_since = t
             if settle is not None and t - all_on_since >= settle:
@@ -114,27 +168,62 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
             all_on_since = None
         if t >= t_max - 1e-9:
             break
-        # --- peer messages for the next step, then integrate eq. (1) exactly over dt
-        peers = [PeerState(ids[i], xs[i], ys[i], ths[i], cmds[i].mode, cmds[i].anchor_x_m,
-                           cmds[i].anchor_y_m, cmds[i].slot_rad) for i in range(n)]
-        for i in range(n):
+        # --- peer messages for the next step (built only if a law looks), then integrate eq. (1)
+        peers = _Peers((ids, xs[:], ys[:], ths[:], cmds[:]))
+        for i in rng:
             c = cmds[i]
             v, w = c.v_mps, c.omega_radps
-            if not (a.v_min_mps - eps <= v <= a.v_max_mps + eps) or abs(w) > a.omega_max_radps + eps:
+            if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
                 res.bound_violations += 1
-            v = min(max(v, a.v_min_mps), a.v_max_mps)
-            w = min(max(w, -a.omega_max_radps), a.omega_max_radps)
+            # min(max(v, lo), hi) written out (same values, NaN included), a call cheaper
+            v = v_lo if v_lo > v else v
+            v = v_hi if v_hi < v else v
+            w = w_lo if w_lo > w else w
+            w = w_hi if w_hi < w else w
             th = ths[i]
             if abs(w) > 1e-9:
                 th2 = th + w * dt
-                xs[i] += v / w * (math.sin(th2) - math.sin(th))
-                ys[i] -= v / w * (math.cos(th2) - math.cos(th))
-                ths[i] = (th2 + math.pi) % (2 * math.pi) - math.pi
+                xs[i] += v / w * (sin(th2) - sin(th))
+                ys[i] -= v / w * (cos(th2) - cos(th))
+                ths[i] = (th2 + pi) % two_pi - pi
             else:
-                xs[i] += v * dt * math.cos(th)
-                ys[i] += v * dt * math.sin(th)
+                xs[i] += v * dt * cos(th)
+                ys[i] += v * dt * sin(th)
             vs[i] = v
         step += 1
     res.t_end_s = t
     res.steps = step + 1
     return res
+
+
+class _Peers(Sequence):
+    """The peer messages of one step, as a sequence of :class:`PeerState`, built on first use.
+
+    Most ticks no law looks at its peers (a loiter or the circle needs none), so the messages are
+    made only when one does; then once for every law of that step.
+    """
+
+    __slots__ = ("_src", "_list")
+
+    def __init__(self, src):
+        self._src = src
+        self._list = None
+
+    def _build(self) -> list[PeerState]:
+        if self._list is None:
+            if not self._src:
+                self._list = []
+            else:
+                ids, xs, ys, ths, cmds = self._src
+                self._list = [PeerState(ids[i], xs[i], ys[i], ths[i], c.mode, c.anchor_x_m, c.anchor_y_m, c.slot_rad)
+                              for i, c in enumerate(cmds)]
+        return self._list
+
+    def __iter__(self):
+        return iter(self._build())
+
+    def __len__(self):
+        return len(self._build())
+
+    def __getitem__(self, k):
+        return self._build()[k]
