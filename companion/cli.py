@@ -112,6 +112,7 @@ def _optional_subcommands(sub) -> None:
         ("analyze", "companion.analyze", "analyse a flight's companion logs"),
         ("replay", "companion.replay", "re-run the law on recorded inputs and diff the decisions"),
         ("envelope", "companion.envelope", "go/no-go: is the mission flyable in this wind?"),
+        ("campaign", "sitl.campaign", "fly many random or swept swarms, check and score each against the bound"),
     ):
         try:
             mod = importlib.import_module(module)
