@@ -97,7 +97,7 @@ def _to_circle(x: float, y: float, th: float, radius_m: float, rho: float, a):
 
 
 def shortest_to_circle(x_m: float, y_m: float, theta_rad: float, radius_m: float, rho_m: float,
-                       grid: int = GRID, keep: int = 4, levels: int = 3, zoom: int = 48) -> tuple[float, float]:
+                       grid: int = GRID, keep: int = 4, levels: int = 5, zoom: int = 48) -> tuple[float, float]:
     """(length m, arrival polar angle rad) of the shortest Dubins path from the pose onto the circle
     of ``radius_m`` about the origin, tangent to it counter-clockwise.
 

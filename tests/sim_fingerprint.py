@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
+from pathlib import Path
 
 from companion.params import LawParams
 from companion.scenario import load_scenario
@@ -49,6 +50,7 @@ def fingerprint(res) -> dict:
 
 def main() -> int:
     out = {name: fingerprint(simulate(sc)) for name, sc in cases()}
+    out["_law_sha256"] = hashlib.sha256((Path(__file__).parents[1] / "companion" / "law.py").read_bytes()).hexdigest()
     json.dump(out, sys.stdout, indent=1)
     sys.stdout.write("\n")
     return 0

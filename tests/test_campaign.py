@@ -1,0 +1,110 @@
+"""``orbit campaign``: the real CLI on small campaigns (tens of swarms, seconds), local pool and Dask."""
+import csv
+import json
+import math
+
+import pytest
+
+from companion.cli import main
+from sitl.campaign import make_cases, make_spec, run_case
+
+
+def _rows(out):
+    with open(out / "runs.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_a_random_campaign_flies_checks_and_scores_every_swarm(tmp_path, capsys):
+    out = tmp_path / "c"
+    rc = main(["campaign", "--runs", "12", "--seed", "5", "--n", "2-6", "--workers", "2", "--quiet", "--out", str(out)])
+    rows = _rows(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(rows) == 12 and summary["runs"] == 12
+    assert [int(r["case"]) for r in rows] == list(range(12))
+    for r in rows:
+        assert r["status"] in ("ok", "deadlock", "timeout", "separation", "bounds"), r["error"]
+        n, cap = int(r["n"]), int(r["n_cap"])
+        assert 2 <= n <= 6 and n <= 0.6 * cap
+        assert 300 <= float(r["radius_m"]) <= 2500 and 8 <= float(r["v_c_mps"]) <= 30
+        assert 0.06 <= float(r["omega_max_radps"]) <= 0.3 and 1.5 <= float(r["clearance_c"]) <= 3
+        assert 3 <= float(r["safety_distance_m"]) <= 30
+        if r["ok"] == "True":
+            assert r["converged"] == "True" and int(r["violation_steps"]) == 0 and int(r["bound_violations"]) == 0
+            assert float(r["min_sep_m"]) >= float(r["safety_distance_m"])
+            # the law can't beat a bound that ignores everyone else
+            assert float(r["ratio"]) >= 1.0
+            assert float(r["ratio"]) == pytest.approx(float(r["t_all_s"]) / float(r["bound_s"]), rel=1e-4)
+    ok = sum(r["ok"] == "True" for r in rows)
+    assert summary["ok"] == ok and rc == (0 if ok == 12 else 1)
+    ratios = sorted(float(r["ratio"]) for r in rows if r["ratio"])
+    assert summary["ratio_max"] == pytest.approx(ratios[-1], rel=1e-4)
+    for png in ("ratio_hist.png", "min_separation.png", "nmax_vs_c.png"):
+        assert (out / png).stat().st_size > 5000
+    assert "swarms/min" in capsys.readouterr().out
+
+
+def test_cases_are_deterministic_and_a_run_is_reproducible():
+    spec = make_spec({"runs": 4, "seed": 9, "n": "2-5"})
+    a, b = make_cases(spec), make_cases(spec)
+    assert a == b and len({c["seed"] for c in a}) == 4
+    assert make_cases(make_spec({"runs": 4, "seed": 10, "n": "2-5"})) != a
+    r1, r2 = run_case(a[0]), run_case(a[0])
+    r1.pop("wall_s"), r2.pop("wall_s")
+    assert r1 == r2
+
+
+def test_a_yaml_sweep_flies_every_combination(tmp_path):
+    spec = tmp_path / "sweep.yaml"
+    spec.write_text("runs: 2\nseed: 3\nn: 3\nclearance_c: [1.5, 3.0]\nradius_m: [800, 1200]\n"
+                    "v_c_mps: 10\nomega_max_radps: 0.1\nsafety_distance_m: 10\n")
+    out = tmp_path / "s"
+    rc = main(["campaign", str(spec), "--workers", "1", "--quiet", "--no-plots", "--out", str(out)])
+    rows = _rows(out)
+    combos = sorted((float(r["clearance_c"]), float(r["radius_m"])) for r in rows)
+    assert combos == sorted([(c, rr) for c in (1.5, 3.0) for rr in (800.0, 1200.0)] * 2)
+    assert all(int(r["n"]) == 3 for r in rows)
+    assert rc == (0 if all(r["ok"] == "True" for r in rows) else 1)
+
+
+@pytest.mark.parametrize("argv,flag", [
+    (["--strategy", "fast"], "--strategy"),
+    (["--strategy", "quick"], "--strategy"),
+    (["--n", "1-4"], "--n"),
+    (["--radius-m", "900-300"], "--radius-m"),
+    (["--clearance-c", "abc"], "--clearance-c"),
+    (["--runs", "0"], "--runs"),
+    (["--workers", "0"], "--workers"),
+    (["--scheduler", "localhost"], "--scheduler"),
+])
+def test_bad_input_is_one_line_naming_the_flag_exit_2_nothing_flown(tmp_path, capsys, argv, flag):
+    out = tmp_path / "bad"
+    assert main(["campaign", "--runs", "3", "--quiet", "--out", str(out)] + argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and flag in err
+    assert not out.exists()
+
+
+def test_a_bad_yaml_key_names_the_key(tmp_path, capsys):
+    spec = tmp_path / "bad.yaml"
+    spec.write_text("runs: 2\nradius: 900\n")
+    assert main(["campaign", str(spec), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "radius" in err and "radius_m" in err
+
+
+def test_the_same_campaign_on_a_dask_cluster_gives_the_same_rows(tmp_path):
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is not installed")
+    args = ["--runs", "6", "--seed", "21", "--n", "2-4", "--quiet", "--no-plots"]
+    assert main(["campaign", *args, "--workers", "1", "--out", str(tmp_path / "local")]) in (0, 1)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp://",
+                                  host="127.0.0.1", scheduler_port=0, dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        assert main(["campaign", *args, "--scheduler", cluster.scheduler_address,
+                     "--out", str(tmp_path / "dask")]) in (0, 1)
+    local, dask = _rows(tmp_path / "local"), _rows(tmp_path / "dask")
+    assert len(dask) == 6
+    for a, b in zip(local, dask):
+        a.pop("wall_s"), b.pop("wall_s")
+        assert a == b
+    summary = json.loads((tmp_path / "dask" / "summary.json").read_text())
+    assert summary["scheduler"].startswith("tcp://127.0.0.1:") and math.isfinite(summary["wall_s"])
