@@ -82,6 +82,11 @@ COLUMNS = ("case", "seed", "strategy", "n", "radius_m", "v_c_mps", "v_min_mps", 
            "deadlock", "t_all_s", "bound_s", "ratio", "slowest_id", "min_sep_m", "min_sep_ratio",
            "violation_steps", "bound_violations", "ca_loops", "last_join_s", "sim_s", "wall_s", "error")
 
+#: the law's field names to the campaign's keys (an error names what the user wrote)
+_FLAG_OF = {"radius_m": "radius_m", "v_c_mps": "v_c_mps", "v_max_mps": "v_max_frac", "v_min_mps": "v_min_frac",
+            "omega_max_radps": "omega_max_radps", "safety_distance_m": "safety_distance_m", "r_uav_m": "r_uav_m",
+            "clearance_c": "clearance_c"}
+
 _NUM = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
 _RANGE = re.compile(rf"\s*({_NUM})\s*-\s*({_NUM})\s*")
 
@@ -113,6 +118,8 @@ class Spec:
 def _value(path: str, key: str, v: Any) -> Any:
     """A fixed number, a (lo, hi) range tuple, or a list of fixed values; validated."""
     if key == "strategy":
+        if isinstance(v, str) and "," in v:
+            v = [x.strip() for x in v.split(",")]
         vals = v if isinstance(v, list) else [v]
         for s in vals:
             if s in PLANNED_STRATEGIES:
@@ -230,12 +237,15 @@ def make_cases(spec: Spec) -> list[dict]:
     for combo in spec.sweeps():
         for _ in range(spec.runs):
             rng = random.Random(spec.seed * 1_000_003 + k)
+            last: ConfigError | None = None
             for _attempt in range(1000):
                 case = {key: _draw(rng, key, combo.get(key, v)) for key, v in spec.params.items()}
                 try:
                     p = law_params(case)
-                except ConfigError:
+                except ConfigError as exc:
+                    last = exc
                     continue
+                last = None
                 cap_n = int(math.floor(spec.n_frac_cap * capacity(p)))
                 n_lo = spec.params["n"][0] if isinstance(spec.params["n"], tuple) else case["n"]
                 if cap_n < n_lo:
@@ -247,6 +257,10 @@ def make_cases(spec: Spec) -> list[dict]:
                     continue
                 break
             else:
+                if last is not None:
+                    raise ConfigError(_FLAG_OF.get(last.field_path.split(".")[-1], last.field_path),
+                                      "no drawn parameters make a valid law: " + last.problem,
+                                      last.fix or "widen the ranges")
                 raise ConfigError("n", "no drawn parameters admit the requested N within n_frac_cap of the "
                                   "circle's capacity", "lower n, raise radius_m or n_frac_cap")
             case["case"] = k
@@ -503,9 +517,10 @@ def add_arguments(p) -> None:
                           ("v_c_mps", "cruise speed v_c"), ("v_min_frac", "v_min / v_c"),
                           ("v_max_frac", "v_max / v_c"), ("omega_max_radps", "maximum turn rate"),
                           ("clearance_c", "clearance c"), ("safety_distance_m", "safety distance"),
-                          ("r_uav_m", "UAV radius"), ("strategy", "coordination strategy (paper)")):
+                          ("r_uav_m", "UAV radius")):
         p.add_argument("--" + key.replace("_", "-"), dest=key,
                        help=f"{helptext}: a number, a range lo-hi or a sweep a,b,c; default {PARAM_DEFAULTS[key]}")
+    p.add_argument("--strategy", help="coordination strategy, or a sweep a,b: paper (fast: not built yet); default paper")
     p.add_argument("--n-frac-cap", dest="n_frac_cap", help="N at most this fraction of the capacity; default 0.6")
     p.add_argument("--dt-turn-rad", dest="dt_turn_rad", help="step as turn per step: dt = this / omega_max; default 0.02")
     p.add_argument("--nmax-c", dest="nmax_c", help="also fly the ring N_max for these c values, e.g. 1.5,2,3")
@@ -536,9 +551,13 @@ def spec_from_args(args) -> Spec:
     try:
         return make_spec(data)
     except ConfigError as exc:
-        flag = "--" + exc.field_path.split("[")[0].replace("_", "-")
-        raise ConfigError(f"{flag} ({exc.field_path})" if args.spec is None else exc.field_path,
-                          exc.problem, exc.fix) from None
+        raise _flagged(exc, args) from None
+
+
+def _flagged(exc: ConfigError, args) -> ConfigError:
+    """The error naming the flag (or the spec key, when a spec file was given)."""
+    flag = "--" + exc.field_path.split("[")[0].replace("_", "-")
+    return ConfigError(f"{flag} ({exc.field_path})" if args.spec is None else exc.field_path, exc.problem, exc.fix)
 
 
 def run(args) -> int:
@@ -553,9 +572,12 @@ def run(args) -> int:
     if args.scheduler and not re.fullmatch(r"(tcp|tls|inproc|ws|wss)://\S+", args.scheduler):
         raise ConfigError("--scheduler", f"must be an address like tcp://HOST:8786, got {args.scheduler!r}",
                           "give the Dask scheduler's address")
+    try:
+        cases = make_cases(spec)
+    except ConfigError as exc:
+        raise _flagged(exc, args) from None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    cases = make_cases(spec)
     console = Console(stderr=True)
     t0 = time.perf_counter()
     bad = [0]

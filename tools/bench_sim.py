@@ -1,8 +1,12 @@
 #!/usr/bin/env python3
 """Benchmark (not a test): wall time of the paper scenario and of a 50-UAV scenario on the
-kinematic simulator, and the cost of one guidance decision with 10 and 50 peers in view.
+kinematic simulator, its real-time factor, the campaign's throughput per core, and the cost of one
+guidance decision with 10 and 50 peers in view.
 
-    python tools/bench_sim.py            # targets: paper < 2 s, one decision with 50 peers < 0.5 ms
+    python tools/bench_sim.py            # targets: paper >= 2000x real time, one decision with 50 peers < 0.5 ms
+
+Times are the best of a few runs, wall clock and process CPU (on a shared machine the CPU time is
+the steadier figure).
 """
 from __future__ import annotations
 
@@ -21,12 +25,12 @@ from sitl.generate import make_scenario, random_starts  # noqa: E402
 from sitl.kinematic import simulate                 # noqa: E402
 
 
-def best_of(fn, n=3):
+def best_of(fn, n=3, clock=time.perf_counter):
     out = []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0 = clock()
         r = fn()
-        out.append(time.perf_counter() - t0)
+        out.append(clock() - t0)
     return min(out), r
 
 
@@ -56,10 +60,21 @@ def decision_cost(n_peers: int, reps: int = 20000) -> float:
 
 def main() -> int:
     paper = load_scenario()
-    wall, res = best_of(lambda: simulate(paper))
+    wall, res = best_of(lambda: simulate(paper), n=5)
+    cpu, _ = best_of(lambda: simulate(paper), n=5, clock=time.process_time)
+    bare, _ = best_of(lambda: simulate(paper, record=False), n=5, clock=time.process_time)
     n_on = len({tr.uav_id for tr in res.transitions if tr.mode == "ON_CIRCLE"})
-    print(f"paper scenario (10 UAVs, dt {paper.sim.dt_s} s): {wall:.2f} s wall for {res.t_end_s:.0f} s simulated "
-          f"({res.steps} steps), {n_on}/10 on circle  [target < 2 s]")
+    print(f"paper scenario (10 UAVs, dt {paper.sim.dt_s} s): {wall:.3f} s wall, {cpu:.3f} s CPU for "
+          f"{res.t_end_s:.0f} s simulated ({res.steps} steps), {n_on}/10 on circle: "
+          f"{res.t_end_s / wall:.0f}x real time wall, {res.t_end_s / cpu:.0f}x CPU, "
+          f"{res.t_end_s / bare:.0f}x CPU without recording  [target >= 2000x; main a331ccb: ~700x CPU]")
+    from sitl.campaign import make_cases, make_spec, run_case
+    cases = make_cases(make_spec({"runs": 40, "seed": 1}))
+    t0 = time.process_time()
+    rows = [run_case(c) for c in cases]
+    dt = time.process_time() - t0
+    print(f"campaign swarms (N 2-12, R_o 300-2500 m, v_c 8-30 m/s, omega 0.06-0.3 rad/s): {len(rows) / dt * 60:.0f} "
+          f"swarms/min per core ({sum(r['ok'] for r in rows)}/{len(rows)} ok)")
     p = paper.params
     sc50 = make_scenario("random-50", p, random_starts(50, p, seed=7, r_max_m=6000.0), dt_s=0.05, t_max_s=4000.0)
     wall50, r50 = best_of(lambda: simulate(sc50), n=1)
