@@ -429,9 +429,11 @@ def write_csv(path: Path, rows: Iterable[dict]) -> None:
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
         w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if r.get(k) is None else (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r[k]))
-                        for k in COLUMNS})
+        w.writerows(_formatted(r) for r in rows)
+
+
+def _formatted(r: dict) -> dict:
+    return {k: ("" if r.get(k) is None else (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r[k])) for k in COLUMNS}
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -586,11 +588,21 @@ def run(args) -> int:
                   TimeRemainingColumn(), console=console, transient=True, disable=args.quiet) as prog:
         task = prog.add_task("swarms", total=len(cases), bad=0)
 
+        # rows are appended to runs.partial.csv as batches finish: an interrupted campaign keeps them
+        partial = open(out / "runs.partial.csv", "w", newline="")
+        pw = csv.DictWriter(partial, fieldnames=COLUMNS, extrasaction="ignore")
+        pw.writeheader()
+
         def done(part):
             bad[0] += sum(1 for r in part if not r["ok"])
             prog.update(task, advance=len(part), bad=bad[0])
+            pw.writerows(_formatted(r) for r in part)
+            partial.flush()
 
-        rows = execute(cases, workers=workers, scheduler=args.scheduler, on_done=done)
+        try:
+            rows = execute(cases, workers=workers, scheduler=args.scheduler, on_done=done)
+        finally:
+            partial.close()
         nmax = []
         if spec.nmax_c:
             ntask = prog.add_task("N_max", total=len(spec.nmax_c), bad=0)
@@ -605,6 +617,7 @@ def run(args) -> int:
             prog.update(ntask, completed=len(spec.nmax_c))
     wall = time.perf_counter() - t0
     write_csv(out / "runs.csv", rows)
+    (out / "runs.partial.csv").unlink()
     summary = summarize_rows(rows)
     summary.update(command="orbit campaign " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["campaign"] else None,
                    wall_s=round(wall, 2), throughput_swarms_per_min=round(len(rows) / wall * 60.0, 1),
