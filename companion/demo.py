@@ -89,6 +89,21 @@ def scale_scenario(sc: Scenario, k: float) -> Scenario:
     return parse_scenario(data, data["name"])
 
 
+#: an airframe needs turn authority above the planned rate: the demo never plans above this fraction
+AIRFRAME_TURN_FRACTION = 0.8
+
+
+def for_airframe(sc: Scenario) -> Scenario:
+    """The scenario with loiters planned at no more than ``AIRFRAME_TURN_FRACTION`` of omega_max
+    (a scenario written for the ideal kinematics, like the paper's, plans at omega_max)."""
+    k = sc.params.coordination
+    if k.nominal_turn_fraction <= AIRFRAME_TURN_FRACTION:
+        return sc
+    from dataclasses import replace
+    return replace(sc, params=type(sc.params)(sc.params.airframe, sc.params.circle,
+                                              replace(k, nominal_turn_fraction=AIRFRAME_TURN_FRACTION)))
+
+
 def swarm_dict(sc: Scenario, autopilot_uris: dict[int, str], peers_uri: str, guidance: dict | None = None) -> dict:
     """A swarm file for the scenario: the circle's centre as lat/lon, the scenario's airframe and
     coordination, one vehicle per UAV with its autopilot URI."""
@@ -318,7 +333,7 @@ def run(args: argparse.Namespace) -> int:
     k = auto_scale(sc0) if args.scale is None else args.scale
     if not (math.isfinite(k) and k > 0):
         raise ConfigError("--scale", f"must be > 0, got {k:g}", "leave it out for automatic scaling")
-    sc = scale_scenario(sc0, k)
+    sc = for_airframe(scale_scenario(sc0, k))
     a = sc.params.airframe
     if a.v_min_mps < 12.0 or a.v_max_mps > 25.0:
         raise ConfigError("airframe", f"[v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}] m/s (after scale {k:g}) "
@@ -327,7 +342,8 @@ def run(args: argparse.Namespace) -> int:
     t_max = args.t_max_s or sc.sim.t_max_s
     console = Console(stderr=True)
     console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on JSBSim, scale k={k:g} "
-                  f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m), "
+                  f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m at "
+                  f"{sc.params.coordination.nominal_turn_fraction:g} omega_max), "
                   f"speedup {args.speedup:g}, out {out}/")
     last_print = [0.0]
 

@@ -7,10 +7,14 @@ recorded flight can be replayed decision by decision.
 
 States and commands (``v_c`` cruise speed, ``w = omega_max``)::
 
-    INITIAL_LOITER       v_c, -w         (or, when it started too near the circle: fly radially out first)
+    INITIAL_LOITER       v_c, -w_nom     (or, when it started too near the circle: fly radially out first)
     CRUISE               v_c, line-follow the radial line toward the centre (0 in the ideal case)
-    COLLISION_AVOIDANCE  v_c, -w         one full right loiter from where it began, then re-check
-    FINAL_APPROACH       v_c, 0 (line-follow) until the FCP, then -w through psi
+    COLLISION_AVOIDANCE  v_c, -w_nom     one full right loiter from where it began, then re-check
+    FINAL_APPROACH       v_c, 0 (line-follow) until the FCP, then -w_nom through psi
+
+Loiters and the final arc are ground circles of radius R_l = v_c / w_nom, flown closed-loop (feed-
+forward -v/R_l plus a vector field on the radial error), w_nom = nominal_turn_fraction * omega_max:
+the rate between w_nom and w = omega_max is authority kept to correct what the airframe really does.
     ON_CIRCLE            track the virtual leader alpha(t): speed from the phase error, turn rate from
                          a vector field about the circle plus feed-forward v/r
 
@@ -97,7 +101,8 @@ class CoordinationLaw:
         self.m = Memory()
         a, k = params.airframe, params.coordination
         self._v_c = a.v_c_mps
-        self._w = a.omega_max_radps
+        self._w = a.omega_max_radps          # the bound: authority above the nominal rate corrects errors
+        self._w_nom = params.omega_nom_radps  # the rate loiters and the final arc are planned at
         self._block_m = 4.0 * params.r_l_m + params.safety_distance_m
         self._hyst_m = k.block_hysteresis_m
         self._own_v = self._v_c
@@ -120,7 +125,7 @@ class CoordinationLaw:
         x, y, th = own.x_m, own.y_m, own.theta_rad
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(t_s)):
             # Never raise in flight: hold the last state, command a gentle loiter.
-            return self._out(self._v_c, -self._w, False)
+            return self._out(self._v_c, -self._w_nom, False)
         self._own_v = own.v_mps if (math.isfinite(own.v_mps) and own.v_mps > 0.0) else self._v_c
         transitioned = False
         if not m.started:
@@ -147,7 +152,7 @@ class CoordinationLaw:
             elif -self.p.coordination.leave_tolerance_rad <= e <= _LEAVE_WINDOW_RAD:
                 self._decide(x, y, t_s, peers, "leave point reached")
                 return self._command(x, y, th, t_s, True)
-            return self._out(self._v_c, -self._w, transitioned)
+            return self._out(self._v_c, self._loiter(x, y, th, self._own_v), transitioned)
 
         if mode is Mode.COLLISION_AVOIDANCE:
             m.turned += dth
@@ -156,7 +161,7 @@ class CoordinationLaw:
                 m.turned -= TWO_PI   # a repeated loop continues the same circle: no drift
                 self._decide(x, y, t_s, peers, f"loop {m.ca_loops} complete", at_loop_end=True)
                 return self._command(x, y, th, t_s, True)
-            return self._out(self._v_c, -self._w, transitioned)
+            return self._out(self._v_c, self._loiter(x, y, th, self._own_v), transitioned)
 
         if mode is Mode.CRUISE:
             m.anchor_x, m.anchor_y = x, y
@@ -185,6 +190,28 @@ class CoordinationLaw:
             return self._command(x, y, th, t_s, transitioned)
 
         return self._command(x, y, th, t_s, transitioned)  # ON_CIRCLE
+
+    def fallback_loiter(self, own: OwnState, lookahead_s: float) -> tuple[float, float, float, bool]:
+        """The loiter the autopilot should fly if the companion goes quiet: ``(cx_m, cy_m,
+        radius_m, ccw)``. It is the circle the law is flying, so the autopilot's own fallback
+        stays on the planned path: the loiter circle while loitering or in the final turn, the
+        objective circle (counter-clockwise, radius R_o) once on it, and otherwise the right
+        (clockwise) loiter circle of radius R_l tangent to the pose ``lookahead_s`` ahead on the
+        current course (where the aircraft will be when the autopilot's override lapses).
+        """
+        m = self.m
+        if m.mode is Mode.ON_CIRCLE:
+            c = self.p.circle
+            return c.center_m[0], c.center_m[1], c.radius_m, True
+        looping = (m.mode is Mode.COLLISION_AVOIDANCE or (m.mode is Mode.INITIAL_LOITER and not m.exiting)
+                   or (m.mode is Mode.FINAL_APPROACH and m.fa_turning))
+        if looping and math.isfinite(m.loiter_cx) and math.isfinite(m.loiter_cy):
+            return m.loiter_cx, m.loiter_cy, self.p.r_l_m, False
+        v = own.v_mps if math.isfinite(own.v_mps) else self._v_c
+        x = own.x_m + v * lookahead_s * math.cos(own.theta_rad)
+        y = own.y_m + v * lookahead_s * math.sin(own.theta_rad)
+        cx, cy = right_loiter_centre(x, y, own.theta_rad, self.p.r_l_m)
+        return cx, cy, self.p.r_l_m, False
 
     # ------------------------------------------------------------------ transitions
 
@@ -226,7 +253,7 @@ class CoordinationLaw:
             lp = leave_point(cx, cy, self.p.r_l_m)
             if lp is not None:
                 self._begin_loiter(x, y, th, lp)
-                return self._out(self._v_c, -self._w, True)
+                return self._out(self._v_c, self._loiter(x, y, th, self._own_v), True)
         m.anchor_x, m.anchor_y = x, y
         return self._out(self._v_c, self._clamp_w(self.p.coordination.k_heading_radps * 4.0 * err), transitioned)
 
@@ -365,8 +392,10 @@ class CoordinationLaw:
         """Turn rate that flies the clockwise ground circle of radius R_l about the loiter centre.
 
         Feed-forward ``-v/R_l`` (``v`` the ground speed: in wind it varies round the circle, and
-        ``R_l`` is sized for the design wind) plus a vector field on the radial error. In the
-        paper's ideal case this is exactly ``-omega_max``.
+        ``R_l`` is sized for the design wind) plus a vector field on the radial error, clamped to
+        ``omega_max``. In the ideal case this is exactly ``-omega_nom``; the margin up to
+        ``omega_max`` closes the loop on the circle really flown (an airframe that under-turns,
+        a gust, a late start of the turn).
         """
         m = self.m
         r_l = self.p.r_l_m

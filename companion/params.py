@@ -156,9 +156,13 @@ class Coordination:
     k_heading_radps: float = 0.5   # on-circle and cruise: heading-error gain, 1/s
     k_phase_per_s: float = 0.05    # on-circle: speed correction = k_phase_per_s * R_o * phase error (m/s)
     line_gain_per_m: float = 0.01  # cruise: cross-track error to heading correction, rad per metre
-    #: wind the loiters are sized for: R_l = (v_c + W) / omega_max, so a ground-referenced loiter
-    #: stays within omega_max downwind (0 = the paper's R_l = v_c / omega_max)
+    #: wind the loiters are sized for: R_l = (v_c + W) / omega_nom, so a ground-referenced loiter
+    #: stays within the nominal rate downwind (0 = the paper's R_l = v_c / omega_max)
     design_wind_mps: float = 0.0
+    #: loiters and the final arc are planned at omega_nom = this fraction of omega_max, so the turn
+    #: rate between omega_nom and omega_max is authority left to correct what a real airframe
+    #: really flies (1.0 = the paper's ideal kinematics, no authority left)
+    nominal_turn_fraction: float = 0.8
 
     @classmethod
     def from_dict(cls, data: Any, path: str = "coordination") -> "Coordination":
@@ -167,6 +171,10 @@ class Coordination:
                      "doc_tie_m", "block_hysteresis_m", "design_wind_mps"):
             conv[name] = _non_negative
         out = _from_mapping(cls, path, data, conv, set())
+        if out.nominal_turn_fraction > 1.0:
+            raise ConfigError(f"{path}.nominal_turn_fraction",
+                              f"must be in (0, 1] (a fraction of omega_max), got {out.nominal_turn_fraction:g}",
+                              "use 0.8 (20 % of the turn rate kept to correct errors), or 1.0 for the paper's ideal")
         if out.clearance_c <= 1.0:
             raise ConfigError(f"{path}.clearance_c", f"must be > 1 (the paper's condition), got {out.clearance_c:g}",
                               "use 2.0, the paper's conservative value")
@@ -179,7 +187,9 @@ class LawParams:
 
     Derived (paper section 3, ALGORITHM.md):
 
-    - ``r_l_m = (v_c + W) / omega_max``: loiter radius (``W`` the design wind, 0 by default).
+    - ``omega_nom_radps = f omega_max``: the nominal turn rate loiters are planned at (``f`` the
+      nominal turn fraction); the law may turn up to ``omega_max`` to correct errors.
+    - ``r_l_m = (v_c + W) / omega_nom``: loiter radius (``W`` the design wind, 0 by default).
     - ``d_fcp_m = sqrt(R_o^2 + 2 R_o R_l)``: distance of the Final Cruise Point from the centre.
     - ``d_dp_m = sqrt((R_o + R_l + s)^2 - R_l^2)``: distance of the Decision Point, ``s`` the
       safety distance (the paper's ``2 r_uav``).
@@ -191,6 +201,7 @@ class LawParams:
     airframe: Airframe
     circle: Circle
     coordination: Coordination
+    omega_nom_radps: float = field(init=False)
     r_l_m: float = field(init=False)
     safety_distance_m: float = field(init=False)
     detection_range_m: float = field(init=False)
@@ -204,11 +215,12 @@ class LawParams:
 
     def __post_init__(self):
         a, c, k = self.airframe, self.circle, self.coordination
-        r_l = (a.v_c_mps + k.design_wind_mps) / a.omega_max_radps
+        w_nom = k.nominal_turn_fraction * a.omega_max_radps
+        r_l = (a.v_c_mps + k.design_wind_mps) / w_nom
         r_o = c.radius_m
         if r_o < r_l:
             raise ConfigError("circle.radius_m",
-                              f"must be >= the loiter radius R_l = v_c/omega_max = {r_l:.1f} m, got {r_o:g}",
+                              f"must be >= the loiter radius R_l = (v_c + design wind)/omega_nom = {r_l:.1f} m, got {r_o:g}",
                               f"enlarge the circle to at least {r_l:.1f} m or raise omega_max_radps")
         s = 2.0 * a.r_uav_m if k.safety_distance_m is None else k.safety_distance_m
         if s < 2.0 * a.r_uav_m:
@@ -221,6 +233,7 @@ class LawParams:
         psi = math.acos(r_l / (r_o + r_l))
         l_a = r_l * psi
         put = object.__setattr__
+        put(self, "omega_nom_radps", w_nom)
         put(self, "r_l_m", r_l)
         put(self, "safety_distance_m", s)
         put(self, "detection_range_m", det)
@@ -242,6 +255,7 @@ class LawParams:
         """Derived values for reports, in the units their names say."""
         return {
             "R_l_m": self.r_l_m,
+            "omega_nom_radps": self.omega_nom_radps,
             "d_fcp_m": self.d_fcp_m,
             "d_dp_m": self.d_dp_m,
             "psi_deg": math.degrees(self.psi_rad),
@@ -251,5 +265,5 @@ class LawParams:
             "clearance_deg": math.degrees(self.clearance_rad),
             "detection_range_m": self.detection_range_m,
             "safety_distance_m": self.safety_distance_m,
-            "loiter_period_s": 2 * math.pi / self.airframe.omega_max_radps,
+            "loiter_period_s": 2 * math.pi * self.r_l_m / self.airframe.v_c_mps,
         }

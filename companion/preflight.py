@@ -21,9 +21,13 @@ from .envelope import envelope
 from .params import ConfigError
 
 PASS, WARN, FAIL = "PASS", "WARN", "FAIL"
+#: less wind margin than this (m/s) is a warning: a gust or a wind estimate error breaks the envelope
+ENVELOPE_MIN_MARGIN_MPS = 1.0
 G = 9.80665
 
-PARAMS = ("SYSID_THISMAV", "ROLL_LIMIT_DEG", "AIRSPEED_MIN", "AIRSPEED_MAX", "AIRSPEED_CRUISE", "WP_LOITER_RAD",
+#: the system-id parameter: MAV_SYSID from ArduPilot 4.7 on, SYSID_THISMAV before; either answers
+SYSID_PARAMS = ("MAV_SYSID", "SYSID_THISMAV")
+PARAMS = ("ROLL_LIMIT_DEG", "AIRSPEED_MIN", "AIRSPEED_MAX", "AIRSPEED_CRUISE", "WP_LOITER_RAD",
           "THR_FAILSAFE", "FS_SHORT_ACTN", "FS_LONG_ACTN", "FS_SHORT_TIMEOUT", "FS_LONG_TIMEOUT", "FS_GCS_ENABL",
           "FENCE_ENABLE", "FENCE_TYPE", "FENCE_ACTION", "FENCE_RADIUS", "FENCE_ALT_MAX")
 
@@ -55,6 +59,14 @@ class Readout:
     frames: int = 0
 
 
+def sysid_param(params: dict[str, float]) -> tuple[str, float] | None:
+    """(name, value) of the autopilot's system-id parameter, whichever name its firmware uses."""
+    for name in SYSID_PARAMS:
+        if name in params:
+            return name, params[name]
+    return None
+
+
 def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout:
     """Connect, lock onto the autopilot's heartbeat, read the parameters and telemetry we check."""
     from .link import AutopilotLink, is_autopilot_heartbeat, mavlink
@@ -77,7 +89,8 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
                                mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
                                mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
                     link.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id)
-                for name in PARAMS:
+                wanted = PARAMS if sysid_param(r.params) is not None else PARAMS + SYSID_PARAMS
+                for name in wanted:
                     if name not in r.params and now - asked.get(name, -9.0) > 1.0:
                         link.param_request_read(name)
                         asked[name] = now
@@ -119,7 +132,8 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
                 elif t == "GLOBAL_POSITION_INT":
                     r.position = m
                     r.boot_ms.append((time.monotonic(), int(m.time_boot_ms)))
-            done = (r.heartbeat is not None and all(n in r.params for n in PARAMS) and r.gps and r.sys_status
+            done = (r.heartbeat is not None and all(n in r.params for n in PARAMS)
+                    and sysid_param(r.params) is not None and r.gps and r.sys_status
                     and r.home and r.position and len(r.boot_ms) >= 2 and r.boot_ms[-1][0] - r.boot_ms[0][0] > 1.5)
             if done:
                 break
@@ -139,11 +153,11 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
     hb = r.heartbeat
     if hb is None:
         add("AUTOPILOT_TYPE", FAIL, f"no autopilot heartbeat on this link",
-            "check the link URI, baud rate and the autopilot's SYSID_THISMAV")
+            "check the link URI, baud rate and the autopilot's MAV_SYSID (SYSID_THISMAV before 4.7)")
         return items
     if r.found_sysid != cfg.vehicle_id:
         add("SYSID_UNIQUE", FAIL, f"the autopilot on this link is sysid {r.found_sysid}, not vehicle.id {cfg.vehicle_id}",
-            f"set SYSID_THISMAV {cfg.vehicle_id} on it (and reboot), or fix the config's id")
+            f"set MAV_SYSID (SYSID_THISMAV before 4.7) {cfg.vehicle_id} on it (and reboot), or fix the config's id")
     if hb.type != mavlink.MAV_TYPE_FIXED_WING or hb.autopilot != mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
         add("AUTOPILOT_TYPE", FAIL, f"MAV_TYPE {hb.type}, autopilot {hb.autopilot}: not an ArduPilot fixed wing",
             "fly ArduPlane on a fixed-wing airframe")
@@ -151,12 +165,14 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
         add("AUTOPILOT_TYPE", PASS, "ArduPilot fixed wing")
     p = r.params
     missing = [n for n in PARAMS if n not in p]
+    sysid = sysid_param(p)
+    if sysid is None:
+        missing.append(" or ".join(SYSID_PARAMS))
     if missing:
         add("PARAMS", FAIL, "parameters not read: " + ", ".join(missing), "check the link; retry")
-    sysid = p.get("SYSID_THISMAV")
-    if sysid is not None and int(sysid) != cfg.vehicle_id and r.found_sysid == cfg.vehicle_id:
-        add("SYSID_UNIQUE", FAIL, f"SYSID_THISMAV {int(sysid)} != vehicle.id {cfg.vehicle_id}",
-            "set SYSID_THISMAV to the companion config's vehicle.id")
+    if sysid is not None and int(sysid[1]) != cfg.vehicle_id and r.found_sysid == cfg.vehicle_id:
+        add("SYSID_UNIQUE", FAIL, f"{sysid[0]} {int(sysid[1])} != vehicle.id {cfg.vehicle_id}",
+            f"set {sysid[0]} to the companion config's vehicle.id")
     need_bank = cfg.required_bank_deg()
     if "ROLL_LIMIT_DEG" in p:
         rl = p["ROLL_LIMIT_DEG"]
@@ -260,9 +276,13 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
             "" if r.signed_frames == r.frames else "provision MAVLink 2 signing (SETUP_SIGNING) on the autopilot")
     if "ROLL_LIMIT_DEG" in p:
         e = envelope(cfg.params, wind_mps, p["ROLL_LIMIT_DEG"])
-        add("ENVELOPE", PASS if e["go"] else FAIL,
-            f"wind {wind_mps:g} m/s vs a maximum of {e['max_wind_mps']:.1f} m/s for these bounds",
-            "" if e["go"] else "see 'orbit envelope'; raise coordination.design_wind_mps or do not fly")
+        margin = e["max_wind_mps"] - wind_mps
+        status = FAIL if not e["go"] else (WARN if margin < ENVELOPE_MIN_MARGIN_MPS else PASS)
+        add("ENVELOPE", status,
+            f"wind {wind_mps:g} m/s vs a maximum of {e['max_wind_mps']:.1f} m/s for these bounds "
+            f"(margin {margin:.1f} m/s)",
+            "" if status == PASS else "see 'orbit envelope'; raise coordination.design_wind_mps (or lower "
+            "coordination.nominal_turn_fraction) or do not fly")
     return items
 
 
@@ -271,7 +291,7 @@ def check_swarm(readouts: list[Readout], configs: list) -> list[Item]:
     dup = sorted({s for s in sysids if sysids.count(s) > 1})
     if dup:
         return [Item("SYSID_UNIQUE", FAIL, f"duplicate system id {dup} across the swarm",
-                     "give each autopilot its own SYSID_THISMAV = its vehicle.id")]
+                     "give each autopilot its own MAV_SYSID (SYSID_THISMAV before 4.7) = its vehicle.id")]
     if len(sysids) < len(readouts):
         return [Item("SYSID_UNIQUE", FAIL, "no autopilot heard on some links", "check the links")]
     return [Item("SYSID_UNIQUE", PASS, f"{len(sysids)} unique system ids: {sorted(sysids)}")]

@@ -31,8 +31,8 @@ from .link import AutopilotLink, is_autopilot_heartbeat, mavlink
 from .logs import CompanionLogs, own_row, peer_rows
 from .params import ConfigError
 from .peerbus import PeerBus, PeerBusError, make_transport
-from .setpoints import (ATTITUDE_TYPE_MASK, Periodic, SpeedGate, bank_for_course_rate, clamp_bank,
-                        course_and_speed, right_loiter_centre, roll_quaternion)
+from .setpoints import (ATTITUDE_TYPE_MASK, Periodic, SpeedGate, TurnEfficiency, clamp_bank, course_and_speed,
+                        roll_quaternion)
 from .types import Command, OwnState
 from .vehicle import VehicleConfig, load_vehicle_config
 
@@ -48,6 +48,17 @@ ACK_TIMEOUT_S = 2.0            # wall: a command without an ACK is resent, at mo
 ACK_TRIES = 3
 PARAM_TIMEOUT_S = 10.0         # wall: all parameters must have arrived by then
 HEARTBEAT_TIMEOUT_S = 3.0      # wall: autopilot heartbeat silence = link lost
+#: ArduPlane holds the last attitude override 3 s (fixed, no GUID_TIMEOUT on Plane), then loiters the
+#: guided point: the fallback circle is planned for where the aircraft will be then (3 s plus half a refresh)
+FALLBACK_LOOKAHEAD_S = 3.5
+#: the fallback circle is re-sent once its centre moved this fraction of R_l (at most once a second)
+REPOSITION_MOVE_FRACTION = 0.1
+#: engage only an aircraft in the air: armed, and EXTENDED_SYS_STATE says IN_AIR or, when the autopilot
+#: does not send it, this high above home and this fast (fraction of v_min)
+ENGAGE_MIN_REL_ALT_M = 10.0
+ENGAGE_MIN_SPEED_FRACTION = 0.7
+MAV_LANDED_STATE_IN_AIR = 2
+LANDED_STATE_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
 CMD_NAMES = {mavlink.MAV_CMD_DO_SET_MODE: "DO_SET_MODE", mavlink.MAV_CMD_GUIDED_CHANGE_SPEED: "GUIDED_CHANGE_SPEED",
              mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE: "GUIDED_CHANGE_ALTITUDE",
              mavlink.MAV_CMD_DO_REPOSITION: "DO_REPOSITION", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: "SET_MESSAGE_INTERVAL"}
@@ -115,7 +126,13 @@ class Companion:
         self.ap_type: int | None = None
         self.params: dict[str, float] = {}
         self.roll_limit_rad = math.radians(cfg.guidance.max_bank_deg)
-        self.loiter_radius_m = cfg.params.r_l_m
+        self.turn = TurnEfficiency()    # bank -> turn of this airframe, learnt in flight, kept across engagements
+        self.armed: bool | None = None
+        self.landed_state: int | None = None   # EXTENDED_SYS_STATE, when the autopilot sends it
+        self.engage_pending: str | None = None  # GUIDED seen (or --engage) before the aircraft could be engaged
+        self.not_airborne_said: str | None = None
+        self.fallback_sent: tuple[float, float, float, bool] | None = None
+        self.fallback_sent_t = -math.inf
         self.pending: dict[int, _Pending] = {}
         self.engage_requested = False
         self.link_lost_logged = False
@@ -251,12 +268,15 @@ class Companion:
                 self._check_params()
         elif t == "COMMAND_ACK":
             self._ack(m)
+        elif t == "EXTENDED_SYS_STATE":
+            self.landed_state = m.landed_state if m.landed_state in LANDED_STATE_NAMES else None
 
     def _heartbeat(self, m, now: float) -> None:
         if not is_autopilot_heartbeat(m, self.vid):
             return
         self.last_ap_hb_wall = now
         self.link_lost_logged = False
+        self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         if self.phase is Phase.CONNECTING:
             self.ap_type = m.type
             self.logs.decision(None, "autopilot_found", None,
@@ -277,14 +297,19 @@ class Companion:
         old, self.ap_mode = self.ap_mode, m.custom_mode
         if self.phase in (Phase.ENGAGED, Phase.HOLD) and m.custom_mode != GUIDED:
             self.disengage(f"autopilot left GUIDED (now {MODE_NAMES.get(m.custom_mode, m.custom_mode)})")
+        elif self.phase in (Phase.ENGAGED, Phase.HOLD) and not self.armed:
+            self.disengage("autopilot disarmed")
         elif self.phase is Phase.STANDBY and m.custom_mode == GUIDED and not self.engage_requested:
-            self.engage("operator selected GUIDED" if old != GUIDED else "autopilot in GUIDED")
+            if old != GUIDED:
+                self.not_airborne_said = None      # a new GUIDED selection: say again why we can't engage
+            self._try_engage("operator selected GUIDED" if old != GUIDED else "autopilot in GUIDED")
 
     def _request_rates(self) -> None:
         g = self.cfg.guidance
         for msg_id, hz in ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, g.rate_hz),
                            (mavlink.MAVLINK_MSG_ID_ATTITUDE, g.rate_hz),
                            (mavlink.MAVLINK_MSG_ID_VFR_HUD, 2.0),
+                           (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0),
                            (mavlink.MAVLINK_MSG_ID_HEARTBEAT, g.heartbeat_rate_hz)):
             us = 1e6 / hz
             # acks of SET_MESSAGE_INTERVAL are matched by command id only: log them, don't track
@@ -327,11 +352,52 @@ class Companion:
         self.phase = Phase.STANDBY
         self.logs.decision(self.t_ap, "ready", None,
                            f"ROLL_LIMIT_DEG {roll_lim:g} (need {need:.1f}), airspeed {lo:g}..{hi:g}, "
-                           f"WP_LOITER_RAD {wp}; bank cap {math.degrees(self.roll_limit_rad):.1f} deg")
+                           f"WP_LOITER_RAD {'not reported' if wp is None else f'{wp:g}'}; "
+                           f"bank cap {math.degrees(self.roll_limit_rad):.1f} deg")
         self.say("ready")
         if self.ap_mode == GUIDED:
-            self.engage("autopilot in GUIDED")
+            self._try_engage("autopilot in GUIDED")
         elif self.want_engage:
+            self._try_engage("--engage")
+
+    def airborne_problem(self) -> str | None:
+        """Why this aircraft must not be engaged now (None: armed and in the air).
+
+        ArduPlane accepts GUIDED, and then every guided command, while disarmed on the ground: the
+        companion must not "fly" a parked aircraft."""
+        if self.gpi is None:
+            return "no position from the autopilot yet"
+        if not self.armed:
+            return "autopilot disarmed"
+        if self.landed_state is not None and self.landed_state != 0:
+            if self.landed_state != MAV_LANDED_STATE_IN_AIR:
+                return f"autopilot reports {LANDED_STATE_NAMES[self.landed_state]}, not IN_AIR"
+            return None
+        rel_alt = self.gpi.relative_alt / 1000.0
+        vg = math.hypot(self.gpi.vx, self.gpi.vy) / 100.0
+        v_min = self.cfg.params.airframe.v_min_mps
+        if rel_alt < ENGAGE_MIN_REL_ALT_M or vg < ENGAGE_MIN_SPEED_FRACTION * v_min:
+            return (f"not flying: {rel_alt:.0f} m above home at {vg:.1f} m/s (need >= {ENGAGE_MIN_REL_ALT_M:g} m "
+                    f"and >= {ENGAGE_MIN_SPEED_FRACTION * v_min:.1f} m/s)")
+        return None
+
+    def _try_engage(self, why: str) -> None:
+        """Engage (or, with --engage, ask for GUIDED) only an armed aircraft in the air with a position;
+        otherwise wait, say why once, and retry on every new position."""
+        problem = self.airborne_problem()
+        if problem is not None:
+            self.engage_pending = why
+            if self.not_airborne_said != problem and self.gpi is not None:
+                self.not_airborne_said = problem
+                self.logs.decision(self.t_ap, "engage_refused", None, f"{why}: not engaging: {problem}")
+                self.say("not engaging: " + problem, mavlink.MAV_SEVERITY_WARNING)
+            return
+        self.engage_pending = None
+        self.not_airborne_said = None
+        if self.ap_mode == GUIDED:
+            self.engage(why)
+        elif why == "--engage" and self.want_engage:
+            self.want_engage = False      # asked once: a pilot who leaves GUIDED is never overridden
             self._request_guided()
 
     def _request_guided(self) -> None:
@@ -343,7 +409,7 @@ class Companion:
             if r == 0:
                 self.ap_mode = GUIDED
                 if self.phase is Phase.STANDBY:
-                    self.engage("GUIDED accepted (--engage)")
+                    self._try_engage("GUIDED accepted (--engage)")
             else:
                 self.logs.decision(self.t_ap, "engage_refused", None, f"DO_SET_MODE GUIDED: {RESULT_NAMES.get(r, r)}")
 
@@ -375,6 +441,7 @@ class Companion:
         self.published = False
         self.speed_gate.reset()
         self.reposition_timer.reset()
+        self.fallback_sent, self.fallback_sent_t = None, -math.inf
         self.state_timer.reset()
         self.last_tick_t = None
         self.engaged_at = self.t_ap
@@ -424,9 +491,15 @@ class Companion:
         self.gpi, self.gpi_wall = m, now
         self.last_tel_wall = now
         if self.phase is Phase.HOLD:
-            self.phase = Phase.ENGAGED
-            self.logs.decision(t, "link_restored", self._mode_name(), "telemetry back, still GUIDED: commanding")
-            self.say("link restored")
+            # The aircraft flew the autopilot's fallback meanwhile: no stale plan. A fresh law
+            # re-enters through the join protocol from where the aircraft really is.
+            self.logs.decision(t, "link_restored", self._mode_name(),
+                               "telemetry back, still GUIDED: re-entering through the join protocol")
+            self.say("link restored: re-joining")
+            self.phase = Phase.STANDBY
+            self.engage_pending = "link restored"
+        if self.phase is Phase.STANDBY and self.engage_pending is not None:
+            self._try_engage(self.engage_pending)
         if self.phase is not Phase.ENGAGED:
             return
         if self.last_tick_t is not None and t - self.last_tick_t < 0.9 / self.cfg.guidance.rate_hz:
@@ -448,7 +521,10 @@ class Companion:
             self.logs.decision(t, ev.kind, self._mode_name(), ev.detail, peer=ev.uav_id)
         peers = self.bus.peers(t)
         cmd = self.law.update(own, peers, t)
-        phi = clamp_bank(bank_for_course_rate(vg, cmd.omega_radps, wrap_pi(course - heading)), self.roll_limit_rad)
+        crab = wrap_pi(course - heading)
+        self.turn.update(t, course, vg, crab)
+        phi = clamp_bank(self.turn.bank(vg, cmd.omega_radps, crab), self.roll_limit_rad)
+        self.turn.commanded(phi)
         t_ms = m.time_boot_ms
         self.link.attitude_target(t_ms, roll_quaternion(phi), ATTITUDE_TYPE_MASK)
         self.latencies_s.append(self.clock() - rx_wall)
@@ -466,8 +542,7 @@ class Companion:
             self._command(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED,
                           lambda v=v: self.link.command_int(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, p1=0, p2=v, p3=0),
                           lambda r, t=t: None if r == 0 else self.speed_gate.refused(t))
-        if self.reposition_timer.due(t):
-            self._reposition(x, y, course)
+        self._fallback(own, t)
         if math.isfinite(cmd.anchor_x_m) and math.isfinite(cmd.anchor_y_m):
             try:
                 self.bus.publish(time_s=t, x_m=x, y_m=y, theta_rad=course, mode=cmd.mode, anchor_x_m=cmd.anchor_x_m,
@@ -484,18 +559,31 @@ class Companion:
         if len(self.latencies_s) > 200_000:
             del self.latencies_s[:100_000], self.tick_cpu_s[:100_000]
 
-    def _reposition(self, x: float, y: float, course: float) -> None:
-        """Fallback loiter point: the centre of our current right (clockwise) loiter circle of radius
-        R_l, so if the attitude override times out, the autopilot keeps turning the way the law
-        loiters, inside the 2 R_l safety circle about where it began."""
-        cx, cy = right_loiter_centre(x, y, course, self.loiter_radius_m)
+    def _fallback(self, own: OwnState, t: float) -> None:
+        """Keep the autopilot's own fallback loiter (DO_REPOSITION: centre, radius, direction) on the
+        circle the law is flying (:meth:`CoordinationLaw.fallback_loiter`), so when the override
+        lapses the aircraft goes on along its planned path instead of turning onto a stale point.
+        Sent when the circle changes or its centre moved ``REPOSITION_MOVE_FRACTION * R_l`` (at most
+        once a second), and refreshed every ``guidance.reposition_period_s``."""
+        fb = self.law.fallback_loiter(own, FALLBACK_LOOKAHEAD_S)
+        last = self.fallback_sent
+        if last is not None and t - self.fallback_sent_t < 1.0:
+            return
+        moved = (last is None or last[2:] != fb[2:]
+                 or math.hypot(fb[0] - last[0], fb[1] - last[1]) > REPOSITION_MOVE_FRACTION * self.cfg.params.r_l_m)
+        if not moved and not self.reposition_timer.due(t):
+            return
+        if moved:
+            self.reposition_timer.reset()
+            self.reposition_timer.due(t)
+        self.fallback_sent, self.fallback_sent_t = fb, t
+        cx, cy, r, ccw = fb
         lat, lon, _ = geodetic_from_enu(cx, cy, 0.0, self.cfg.origin)
-        r = self.loiter_radius_m
         alt = self.cfg.mission.alt_m
         self._command(mavlink.MAV_CMD_DO_REPOSITION,
                       lambda: self.link.command_int(mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                                                    p1=-1, p2=0, p3=r, p4=0, x=round(lat * 1e7), y=round(lon * 1e7),
-                                                    z=alt))
+                                                    p1=-1, p2=0, p3=r, p4=1 if ccw else 0, x=round(lat * 1e7),
+                                                    y=round(lon * 1e7), z=alt))
 
     # ------------------------------------------------------------------ end
     def stats(self) -> dict:

@@ -105,3 +105,60 @@ class Periodic:
 
     def reset(self) -> None:
         self.next_s = -math.inf
+
+
+class TurnEfficiency:
+    """Closes the loop on the turn the airframe really flies.
+
+    ``eta`` estimates (achieved ground-course rate) / (coordinated rate of the bank commanded), the
+    end-to-end efficiency of "bank -> turn" on this airframe (ArduPilot's ``plane`` model: ~0.75;
+    the project's JSBSim airframe: ~0.97). The bank for a course rate is then computed for
+    ``omega / eta``, so the law's turn rate is flown, whatever the roll tracking and the sideslip.
+
+    The expected roll is the commanded bank through a first-order lag (``roll_tau_s``: the
+    autopilot's roll response); ``eta`` is updated only in steady turns (expected roll above
+    ``min_bank_rad``, command and expected roll within ``steady_rad``), low-passed with
+    ``tau_s`` and kept in ``[lo, hi]``. Pure: time and measurements are inputs.
+    """
+
+    def __init__(self, tau_s: float = 4.0, roll_tau_s: float = 0.5, lo: float = 0.5, hi: float = 1.3,
+                 min_bank_rad: float = math.radians(5.0), steady_rad: float = math.radians(3.0)):
+        self.tau_s, self.roll_tau_s, self.lo, self.hi = tau_s, roll_tau_s, lo, hi
+        self.min_bank_rad, self.steady_rad = min_bank_rad, steady_rad
+        self.eta = 1.0
+        self.samples = 0
+        self._t: float | None = None
+        self._course = 0.0
+        self._roll_exp = 0.0
+        self._roll_cmd = 0.0
+
+    def update(self, t_s: float, course_rad: float, ground_speed_mps: float, crab_rad: float = 0.0) -> float:
+        """One measurement: the ground course at ``t_s``. Returns the estimate."""
+        if not (math.isfinite(t_s) and math.isfinite(course_rad) and math.isfinite(ground_speed_mps)):
+            return self.eta
+        if self._t is None or not 0.0 < t_s - self._t <= 1.0:
+            self._t, self._course = t_s, course_rad   # first sample, or a gap: start afresh
+            return self.eta
+        dt = t_s - self._t
+        rate = math.remainder(course_rad - self._course, 2.0 * math.pi) / dt
+        roll_prev = self._roll_exp
+        self._roll_exp += (self._roll_cmd - self._roll_exp) * (1.0 - math.exp(-dt / self.roll_tau_s))
+        roll = 0.5 * (roll_prev + self._roll_exp)
+        self._t, self._course = t_s, course_rad
+        c = max(math.cos(crab_rad), _MIN_COS_CRAB) if math.isfinite(crab_rad) else 1.0
+        if (abs(roll) >= self.min_bank_rad and abs(self._roll_cmd - self._roll_exp) <= self.steady_rad
+                and ground_speed_mps > 1.0):
+            ideal = -G_MPS2 * math.tan(roll) * c / ground_speed_mps
+            ratio = min(self.hi, max(self.lo, rate / ideal))
+            self.eta += (ratio - self.eta) * (1.0 - math.exp(-dt / self.tau_s))
+            self.samples += 1
+        return self.eta
+
+    def commanded(self, roll_rad: float) -> None:
+        """The bank actually sent (after clamping): the expected roll follows it."""
+        if math.isfinite(roll_rad):
+            self._roll_cmd = roll_rad
+
+    def bank(self, ground_speed_mps: float, omega_radps: float, crab_rad: float = 0.0) -> float:
+        """Bank that flies ``omega_radps`` on this airframe (see :func:`bank_for_course_rate`)."""
+        return bank_for_course_rate(ground_speed_mps, omega_radps / self.eta, crab_rad)

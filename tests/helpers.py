@@ -5,8 +5,12 @@ PAPER_AIRFRAME = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_m
 PAPER_CIRCLE = {"center_m": [0.0, 0.0], "radius_m": 1000.0}
 
 
+#: the paper's ideal kinematics: loiters planned at omega_max (the product's default keeps 20 % in reserve)
+PAPER_COORDINATION = {"clearance_c": 2.0, "nominal_turn_fraction": 1.0}
+
+
 def paper_params(**coordination) -> LawParams:
-    return LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE, {"clearance_c": 2.0, **coordination})
+    return LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE, {**PAPER_COORDINATION, **coordination})
 
 import math
 

@@ -77,7 +77,7 @@ def test_that_a_swarm_file_gives_each_vehicle_its_config():
     c = parse_vehicle_config(swarm(), 2)
     assert c.vehicle_id == 2 and c.autopilot_uri == "udpout:127.0.0.1:5770"
     assert c.peers.swarm_ids == (1, 2)
-    assert c.params.r_l_m == pytest.approx(120.0)
+    assert c.params.r_l_m == pytest.approx(150.0)   # 18 / (0.8 * 0.15): planned at the nominal rate
     assert c.params.circle.center_m == (0.0, 0.0)
 
 

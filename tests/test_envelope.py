@@ -35,7 +35,7 @@ def test_a_design_wind_of_2_mps_by_hand():
 def test_the_cli_says_go_or_no_go_with_the_exit_status(tmp_path):
     from companion.scenario import load_scenario
     sc = load_scenario().raw
-    sc["coordination"] = {"clearance_c": 2.0, "design_wind_mps": 2.0}
+    sc["coordination"] = {"clearance_c": 2.0, "design_wind_mps": 2.0, "nominal_turn_fraction": 1.0}
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(sc))
     cmd = [sys.executable, "-m", "companion.cli", "envelope", str(f)]
@@ -45,3 +45,12 @@ def test_the_cli_says_go_or_no_go_with_the_exit_status(tmp_path):
     assert r.returncode == 1 and "NO-GO" in r.stdout and "design_wind_mps" in r.stdout
     r = subprocess.run(cmd + ["--wind-mps", "-1"], capture_output=True, text=True)
     assert r.returncode == 2 and "--wind-mps" in r.stderr
+
+
+def test_that_the_nominal_turn_fraction_sizes_the_loiters_and_leaves_wind_margin_by_hand():
+    p = paper_params(nominal_turn_fraction=0.8)
+    assert p.omega_nom_radps == pytest.approx(0.08)
+    assert p.r_l_m == pytest.approx(125.0)                   # 10 / 0.08
+    e = envelope(p, 0.0, 45.0)
+    assert e["max_wind_loiter_mps"] == pytest.approx(2.5)    # 0.1 * 125 - 10: the reserve, as wind margin
+    assert e["max_wind_mps"] == pytest.approx(2.0)          # now the speed bounds (12 - 10) limit, not the loiter

@@ -50,3 +50,9 @@ def test_that_params_are_frozen():
     p = LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE)
     with pytest.raises(Exception):
         p.r_l_m = 3.0
+
+
+def test_that_the_nominal_turn_fraction_is_a_fraction_and_sets_r_l():
+    assert LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE).r_l_m == pytest.approx(125.0)   # default 0.8
+    assert _err(coordination={"nominal_turn_fraction": 1.2}).startswith("coordination.nominal_turn_fraction:")
+    assert _err(coordination={"nominal_turn_fraction": 0}).startswith("coordination.nominal_turn_fraction:")

@@ -6,7 +6,9 @@
 name: paper-10uav
 circle: {center_m: [0.0, 0.0], radius_m: 1000.0}
 airframe: {v_c_mps: 10.0, v_min_mps: 8.0, v_max_mps: 12.0, omega_max_radps: 0.1, r_uav_m: 1.5}
-coordination: {clearance_c: 2.0}
+# nominal_turn_fraction 1.0: loiters planned at omega_max, the paper's ideal kinematics (an airframe
+# needs authority above it: `orbit demo` flies it at 0.8, the default).
+coordination: {clearance_c: 2.0, nominal_turn_fraction: 1.0}
 sim: {dt_s: 0.05, t_max_s: 4000.0}
 uavs:
   - {id: 1, x_m: 3000.0, y_m: 1600.0, theta_deg: -20.0}
