@@ -105,6 +105,7 @@ class AutopilotLink:
         self.bad_frames = 0
         self.rx_frames = 0
         self.tx_frames = 0
+        self._text_id = 0           # STATUSTEXT chunk id (MAVLink 2), 1..65535
         self.send_errors = 0
 
     @staticmethod
@@ -180,8 +181,19 @@ class AutopilotLink:
                                                     0, 0, mavlink.MAV_STATE_ACTIVE))
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> bool:
-        raw = text.encode("ascii", "replace")[:50]
-        return self.send(self._enc.statustext_encode(severity, raw))
+        """A STATUSTEXT; a text over 50 bytes goes as MAVLink 2 chunks (same ``id``, ``chunk_seq``
+        0, 1, ...; the last chunk shorter than 50 bytes ends it, an empty one if need be)."""
+        raw = text.encode("ascii", "replace")[:50 * 20]
+        if len(raw) <= 50:
+            return self.send(self._enc.statustext_encode(severity, raw))
+        self._text_id = self._text_id % 0xFFFF + 1
+        chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        ok = True
+        for seq, chunk in enumerate(chunks):
+            ok = self.send(self._enc.statustext_encode(severity, chunk, self._text_id, seq)) and ok
+        return ok
 
     def named_value_int(self, name: str, value: int, time_boot_ms: int) -> bool:
         return self.send(self._enc.named_value_int_encode(time_boot_ms & 0xFFFFFFFF, name.encode()[:10], int(value)))
