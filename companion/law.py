@@ -43,6 +43,8 @@ NAN = float("nan")
 #: how far past the Leave Point the heading test still fires (rad); the test value grows
 #: monotonically at about omega_max while loitering, so a step never jumps over this window
 _LEAVE_WINDOW_RAD = 0.5
+#: a fresh law rejoins the circle directly only when flying within this of its tangent (rad)
+REJOIN_HEADING_RAD = 0.5
 
 
 @dataclass
@@ -106,6 +108,15 @@ class CoordinationLaw:
         self._block_m = 4.0 * params.r_l_m + params.safety_distance_m
         self._hyst_m = k.block_hysteresis_m
         self._own_v = self._v_c
+        self._peers: Sequence[PeerState] = ()
+        r_o = params.circle.radius_m
+        # On the circle: closer than this to the UAV ahead, the speed is capped (v_min at the safety
+        # distance); a slot further than this from where the UAV really is gets replaced by a free one.
+        self._guard_m = params.safety_distance_m + 0.5 * params.l_a_m
+        self._reslot_rad = 0.5 * params.l_a_m / r_o
+        # Rejoining the circle directly (a fresh law on an aircraft already circulating it, e.g. after a
+        # link hold): within this of the circle, heading within REJOIN_HEADING_RAD of the tangent.
+        self._rejoin_radial_m = 0.25 * params.r_l_m
         # Too near: the initial right loiter would come closer than the safety distance to the circle.
         self._clear_centre_m = params.circle.radius_m + params.r_l_m + params.safety_distance_m
 
@@ -127,9 +138,10 @@ class CoordinationLaw:
             # Never raise in flight: hold the last state, command a gentle loiter.
             return self._out(self._v_c, -self._w_nom, False)
         self._own_v = own.v_mps if (math.isfinite(own.v_mps) and own.v_mps > 0.0) else self._v_c
+        self._peers = peers
         transitioned = False
         if not m.started:
-            self._start(x, y, th)
+            self._start(x, y, th, peers, t_s)
             transitioned = True
         if math.isfinite(m.last_theta):
             dth = abs(wrap_pi(th - m.last_theta))
@@ -215,9 +227,17 @@ class CoordinationLaw:
 
     # ------------------------------------------------------------------ transitions
 
-    def _start(self, x: float, y: float, th: float) -> None:
+    def _start(self, x: float, y: float, th: float, peers: Sequence[PeerState] = (), t_s: float = 0.0) -> None:
         m = self.m
         m.started = True
+        if self._rejoin_clear(x, y, th, peers):
+            # Already circulating the circle (re-entry after an interruption): take the slot where we
+            # are, since the circle is free around it; the on-circle guard keeps the gap to the UAV ahead.
+            m.mode = Mode.ON_CIRCLE
+            m.anchor_x, m.anchor_y = x, y
+            m.slot_alpha0, m.slot_t0 = math.atan2(y, x), t_s
+            m.reason = "started on the circle, clear around: rejoined at its own slot"
+            return
         cx, cy = right_loiter_centre(x, y, th, self.p.r_l_m)
         lp = leave_point(cx, cy, self.p.r_l_m)
         if lp is None or math.hypot(cx, cy) < self._clear_centre_m:
@@ -226,6 +246,41 @@ class CoordinationLaw:
             m.anchor_x, m.anchor_y = x, y
             return
         self._begin_loiter(x, y, th, lp)
+
+    def _rejoin_clear(self, x: float, y: float, th: float, peers: Sequence[PeerState]) -> bool:
+        """A pose on the circle, flying it counter-clockwise, with no peer on the circle (or committed
+        to its final approach, at its slot) in the clearance arc behind it or within the guard ahead,
+        and none within the guard of it at all."""
+        r_o = self.p.circle.radius_m
+        r = math.hypot(x, y)
+        beta = math.atan2(y, x)
+        if abs(r - r_o) > self._rejoin_radial_m or abs(wrap_pi(beta + math.pi / 2 - th)) > REJOIN_HEADING_RAD:
+            return False
+        ahead = self._guard_m / r_o
+        for j in visible(x, y, peers, self.p.detection_range_m, self.uav_id):
+            if math.hypot(j.x_m - x, j.y_m - y) < self._guard_m:
+                return False
+            if j.mode is Mode.ON_CIRCLE:
+                bj = math.atan2(j.y_m, j.x_m)
+            elif j.mode is Mode.FINAL_APPROACH and math.isfinite(j.slot_rad):
+                bj = j.slot_rad
+            else:
+                continue
+            if in_arc_behind(bj, beta, self.p.clearance_rad) or in_arc_behind(beta, bj, ahead):
+                return False
+        return True
+
+    def _gap_ahead_m(self, x: float, y: float) -> float:
+        """Arc length to the nearest visible peer ahead on the circle (inf: none)."""
+        beta = math.atan2(y, x)
+        best = math.inf
+        for j in visible(x, y, self._peers, self.p.detection_range_m, self.uav_id):
+            if j.mode is not Mode.ON_CIRCLE:
+                continue
+            d = wrap_2pi(math.atan2(j.y_m, j.x_m) - beta)
+            if 0.0 < d < math.pi:
+                best = min(best, d * self.p.circle.radius_m)
+        return best
 
     def _begin_loiter(self, x: float, y: float, th: float, lp: tuple[float, float]) -> None:
         m = self.m
@@ -423,8 +478,20 @@ class CoordinationLaw:
         r_o = self.p.circle.radius_m
         r = math.hypot(x, y)
         beta = math.atan2(y, x)
+        gap = self._gap_ahead_m(x, y)
         e_phase = wrap_pi(self._slot(t_s) - beta)
+        if abs(e_phase) > self._reslot_rad and gap >= self._guard_m:
+            # far from its slot (held back, pushed off, delayed): take the free slot where it is, not a chase
+            m.slot_alpha0, m.slot_t0 = beta, t_s
+            m.reason = "slot too far: took the free slot where it is"
+            transitioned = True
+            e_phase = 0.0
         v = a.v_c_mps + k.k_phase_per_s * r_o * e_phase
+        if gap < self._guard_m:
+            # separation guard: never close on the UAV ahead below the safety distance, whatever the slot
+            s = self.p.safety_distance_m
+            frac = max(0.0, (gap - s) / (self._guard_m - s))
+            v = min(v, a.v_min_mps + (a.v_c_mps - a.v_min_mps) * frac)
         v = a.v_min_mps if v < a.v_min_mps else (a.v_max_mps if v > a.v_max_mps else v)
         desired = beta + math.pi / 2 + math.atan(k.k_radial * (r - r_o) / self.p.r_l_m)
         w = v / max(r, self.p.r_l_m) + k.k_heading_radps * wrap_pi(desired - th)
