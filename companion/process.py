@@ -47,6 +47,7 @@ PARAMS_OPTIONAL = ("WP_LOITER_RAD",)
 ACK_TIMEOUT_S = 2.0            # wall: a command without an ACK is resent, at most ACK_TRIES times
 ACK_TRIES = 3
 PARAM_TIMEOUT_S = 10.0         # wall: all parameters must have arrived by then
+OPTIONAL_PARAM_WAIT_S = 3.0    # wall: how long the optional parameters are waited for
 HEARTBEAT_TIMEOUT_S = 3.0      # wall: autopilot heartbeat silence = link lost
 #: ArduPlane holds the last attitude override 3 s (fixed, no GUID_TIMEOUT on Plane), then loiters the
 #: guided point: the fallback circle is planned for where the aircraft will be then (3 s plus half a refresh)
@@ -219,6 +220,7 @@ class Companion:
                 return
             if now >= self.next_param_wall:
                 self._request_params()
+                self._check_params()
         for cmd_id, p in list(self.pending.items()):
             if now - p.sent_wall > ACK_TIMEOUT_S:
                 if p.tries >= ACK_TRIES:
@@ -335,6 +337,9 @@ class Companion:
     def _check_params(self) -> None:
         if any(self._param(p) is None for p in PARAMS_NEEDED):
             return
+        if (any(self._param(p) is None for p in PARAMS_OPTIONAL)
+                and self.clock() - self.check_started_wall < OPTIONAL_PARAM_WAIT_S):
+            return     # the optional ones are asked for too: wait a little so "ready" reports them
         a, g = self.cfg.params.airframe, self.cfg.guidance
         roll_lim = self._param("ROLL_LIMIT_DEG")
         need = self.cfg.required_bank_deg()
