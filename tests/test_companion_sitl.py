@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav  # noqa: E402
 from companion.demo import Swarm, fly  # noqa: E402
 from companion.peerbus import orbit_payload  # noqa: E402
 from companion.scenario import parse_scenario  # noqa: E402
+from sitl.faults import LinkProxy  # noqa: E402
 from sitl.record import read_trajectory, summarize  # noqa: E402
 
 SPEEDUP = 8.0
@@ -231,56 +232,12 @@ def test_that_it_stops_commanding_within_1_s_when_the_autopilot_leaves_guided_an
     assert [d["event"] for d in dec].count("engage_requested") == 1   # never asked for GUIDED again
 
 
-class CuttableProxy:
-    """UDP proxy companion <-> SITL; ``cut_downlink`` silences the autopilot -> companion direction.
-    Records (sim time, time_boot_ms) of every SET_ATTITUDE_TARGET reaching the SITL."""
-
-    def __init__(self, sitl_port: int, sim_time):
-        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.front.bind(("127.0.0.1", 0))
-        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.back.bind(("127.0.0.1", 0))
-        self.port = self.front.getsockname()[1]
-        self.dest = ("127.0.0.1", sitl_port)
-        self.sim_time = sim_time
-        self.client = None
-        self.downlink = True
-        self.setpoints: list[tuple[float, float]] = []
-        self.parser = mav.MAVLink(None)
-        self.stop_ev = threading.Event()
-        self.th = threading.Thread(target=self._run, daemon=True)
-        self.th.start()
-
-    def _run(self):
-        import selectors
-        sel = selectors.DefaultSelector()
-        sel.register(self.front, selectors.EVENT_READ, "f")
-        sel.register(self.back, selectors.EVENT_READ, "b")
-        while not self.stop_ev.is_set():
-            for key, _ in sel.select(0.05):
-                data, addr = key.fileobj.recvfrom(65535)
-                if key.data == "f":
-                    self.client = addr
-                    for m in self.parser.parse_buffer(data) or []:
-                        if m.get_type() == "SET_ATTITUDE_TARGET":
-                            self.setpoints.append((self.sim_time(), m.time_boot_ms / 1000.0))
-                    self.back.sendto(data, self.dest)
-                elif self.downlink and self.client:
-                    self.front.sendto(data, self.client)
-
-    def close(self):
-        self.stop_ev.set()
-        self.th.join(2)
-        self.front.close()
-        self.back.close()
-
-
 def test_that_it_stops_commanding_when_the_autopilot_link_goes_silent_and_the_plane_loiters(tmp_path):
     sc = scenario(uavs=ONE)
     proxy = []
 
     def via_proxy(s):
-        proxy.append(CuttableProxy(s.base_port, lambda: s.sitl.t_s))
+        proxy.append(LinkProxy(s.base_port, lambda: s.sitl.t_s))
         return {1: f"udpout:127.0.0.1:{proxy[0].port}"}
 
     try:
@@ -328,3 +285,15 @@ def test_that_it_holds_the_circle_in_wind(tmp_path):
     worst = max(abs(e) for e in steady)
     print(f"wind 5 m/s: radius error rms {rms:.1f} m, max {worst:.1f} m over {len(steady) / 2:.0f} s")
     assert rms < 10.0 and worst < 25.0
+
+
+# ----------------------------------------------------------------------------- fault campaign
+
+def test_that_a_fault_campaign_run_scores_a_30_s_link_cut(tmp_path):
+    from sitl.faults import Fault, run_one
+    r = run_one(2, Fault("link_cut", 30.0, 50.0), str(tmp_path), n=2, speedup=SPEEDUP)
+    assert not r.error, r.error
+    assert r.converged and r.min_sep_m >= r.safety_distance_m
+    assert r.stop_commanding_s is not None and r.stop_commanding_s <= 1.0
+    assert r.rejoin_s is not None and r.rejoin_s >= 0.0      # held, then re-joined through a fresh law
+    assert r.ok

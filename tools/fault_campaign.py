@@ -1,0 +1,114 @@
+"""Fault campaign: seeded 3-UAV swarms x faults on the JSBSim SITL with real companion processes.
+
+    python tools/fault_campaign.py [--seeds 14] [--workers 2] [--speedup 8] [--out out/faults]
+                                   [--kinds link_cut,stall] [--n 3]
+
+The matrix is sitl/faults.py's MATRIX (15 faults and sizes) x seeds; each run's fault time is drawn
+from the seed in 40..160 s of sim time. Writes faults.csv (one row a run), faults.png (minimum
+separation against the safety distance per fault; time to stop commanding; time to re-join) and
+prints a table per fault. Exit 0 when every run is ok.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import random
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sitl.faults import KINDS, MATRIX, Fault, run_one  # noqa: E402
+
+
+def _job(args):
+    seed, kind, value, at_s, out, n, speedup = args
+    return run_one(seed, Fault(kind, value, at_s), out, n=n, speedup=speedup).row()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=14, help="swarms per fault (default 14: 210 runs)")
+    ap.add_argument("--first-seed", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--speedup", type=float, default=8.0)
+    ap.add_argument("--n", type=int, default=3, help="UAVs per swarm")
+    ap.add_argument("--kinds", default=",".join(KINDS), help="comma-separated fault kinds to run")
+    ap.add_argument("--out", default="out/faults")
+    a = ap.parse_args(argv)
+    kinds = set(a.kinds.split(","))
+    bad = kinds - set(KINDS)
+    if bad:
+        ap.error(f"--kinds: unknown {sorted(bad)}; choose from {', '.join(KINDS)}")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for seed in range(a.first_seed, a.first_seed + a.seeds):
+        for kind, value in MATRIX:
+            if kind in kinds:
+                at_s = random.Random(seed * 1000 + hash(kind) % 997).uniform(40.0, 160.0)
+                jobs.append((seed, kind, value, round(at_s, 1), str(out / f"{kind}-{value:g}-s{seed}"), a.n, a.speedup))
+    rows, t0 = [], time.monotonic()
+    with ProcessPoolExecutor(a.workers) as ex:
+        futs = [ex.submit(_job, j) for j in jobs]
+        for k, f in enumerate(as_completed(futs), 1):
+            r = f.result()
+            rows.append(r)
+            el = time.monotonic() - t0
+            print(f"[{k}/{len(jobs)}] {r['kind']} {r['value']:g} seed {r['seed']}: "
+                  f"{'ok' if r['ok'] else 'NOT OK'} min sep {r['min_sep_m']} m, converged {r['converged']}"
+                  f"{', ' + r['error'] if r['error'] else ''}  (ETA {el / k * (len(jobs) - k):.0f} s)", flush=True)
+    rows.sort(key=lambda r: (r["kind"], r["value"], r["seed"]))
+    with open(out / "faults.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    _table(rows)
+    _plot(rows, out / "faults.png")
+    print(f"{len(rows)} runs in {time.monotonic() - t0:.0f} s wall; {sum(r['ok'] for r in rows)} ok; "
+          f"results {out}/faults.csv, {out}/faults.png")
+    return 0 if all(r["ok"] for r in rows) else 1
+
+
+def _table(rows):
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["kind"], r["value"]), []).append(r)
+    print(f"{'fault':<14}{'size':>6}{'runs':>6}{'ok':>5}{'conv':>6}{'min sep':>9}{'stop cmd':>10}{'stale':>7}{'rejoin':>8}")
+    for (kind, value), g in sorted(groups.items()):
+        stops = [r["stop_commanding_s"] for r in g if r["stop_commanding_s"] is not None]
+        rej = [r["rejoin_s"] for r in g if r["rejoin_s"] is not None]
+        print(f"{kind:<14}{value:>6g}{len(g):>6}{sum(r['ok'] for r in g):>5}{sum(r['converged'] for r in g):>6}"
+              f"{min(r['min_sep_m'] for r in g):>9.1f}{(max(stops) if stops else float('nan')):>10.2f}"
+              f"{sum(r['stale_setpoints'] for r in g):>7}{(max(rej) if rej else float('nan')):>8.1f}")
+
+
+def _plot(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    labels = sorted({(r["kind"], r["value"]) for r in rows})
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    for k, lab in enumerate(labels):
+        g = [r for r in rows if (r["kind"], r["value"]) == lab]
+        axes[0].scatter([k] * len(g), [r["min_sep_m"] for r in g], s=10)
+        axes[1].scatter([k] * len(g), [r["stop_commanding_s"] or 0.0 for r in g], s=10)
+        axes[2].scatter([k] * len(g), [r["rejoin_s"] if r["rejoin_s"] is not None else float("nan") for r in g], s=10)
+    s = rows[0]["safety_distance_m"]
+    axes[0].axhline(s, color="r", lw=1, label=f"safety distance {s:g} m")
+    axes[0].set_yscale("log")
+    axes[0].legend()
+    axes[1].axhline(1.0, color="r", lw=1, label="1 s")
+    axes[1].legend()
+    for ax, title in zip(axes, ("minimum separation (m)", "commanding after the fault (s)", "fault end -> re-joined (s)")):
+        ax.set_xticks(range(len(labels)))
+        ax.set_xticklabels([f"{a} {b:g}" for a, b in labels], rotation=60, ha="right", fontsize=7)
+        ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
