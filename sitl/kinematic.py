@@ -220,7 +220,8 @@ class _Peers(Sequence):
         return self._list
 
     def __iter__(self):
-        return iter(self._build())
+        lst = self._list
+        return iter(lst if lst is not None else self._build())
 
     def __len__(self):
         return len(self._build())
