@@ -30,7 +30,8 @@ claims) and within the ``n`` range.
 
 Outputs in ``--out``: ``runs.csv`` (one row per swarm), ``summary.json`` (the figures, the command,
 wall time and throughput), ``ratio_hist.png``, ``min_separation.png`` and ``nmax_vs_c.png``.
-Exit status 0 if every run is ok, 1 otherwise, 2 on bad input.
+Exit status 0 if every run flown is ok, 1 otherwise, 2 on bad input. ``--time-limit-s`` stops a
+campaign after that wall time and reports the swarms flown (``stopped_at_time_limit`` in the summary).
 """
 from __future__ import annotations
 
@@ -350,9 +351,12 @@ def _batches(cases: list[dict], size: int) -> list[list[dict]]:
 
 
 def execute(cases: list[dict], workers: int = 2, scheduler: str | None = None,
-            on_done=None, batch: int | None = None) -> list[dict]:
+            on_done=None, batch: int | None = None, deadline: float | None = None) -> list[dict]:
     """Fly every case on a local process pool (``workers``) or a Dask cluster (``scheduler``);
-    ``on_done(rows)`` after each finished batch. Rows come back in case order."""
+    ``on_done(rows)`` after each finished batch. Rows come back in case order.
+
+    ``deadline`` (``time.monotonic()``): once past it, the batches not finished are cancelled and
+    only the finished ones are returned."""
     if not cases:
         return []
     size = batch or max(1, min(20, len(cases) // (8 * max(1, workers))))
@@ -371,17 +375,27 @@ def execute(cases: list[dict], workers: int = 2, scheduler: str | None = None,
             futures = client.map(run_cases, chunks, pure=False)
             for fut in as_completed(futures):
                 got(fut.result())
+                if deadline is not None and time.monotonic() > deadline:
+                    client.cancel([f for f in futures if not f.done()])
+                    break
     elif workers <= 1:
         for ch in chunks:
             got(run_cases(ch))
+            if deadline is not None and time.monotonic() > deadline:
+                break
     else:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed as done
 
         ctx = mp.get_context("spawn" if sys.platform == "darwin" else "fork")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            for fut in done([pool.submit(run_cases, ch) for ch in chunks]):
+            futures = [pool.submit(run_cases, ch) for ch in chunks]
+            for fut in done(futures):
                 got(fut.result())
+                if deadline is not None and time.monotonic() > deadline:
+                    for f in futures:
+                        f.cancel()
+                    break
     rows.sort(key=lambda r: r["case"])
     return rows
 
@@ -436,9 +450,51 @@ def _formatted(r: dict) -> dict:
     return {k: ("" if r.get(k) is None else (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r[k])) for k in COLUMNS}
 
 
+_INT_COLS = {"case", "seed", "n", "n_cap", "slowest_id", "violation_steps", "bound_violations", "ca_loops"}
+_BOOL_COLS = {"ok", "converged", "deadlock"}
+_STR_COLS = {"strategy", "status", "error"}
+
+
 def read_csv(path: Path) -> list[dict]:
+    """Rows of a ``runs.csv`` (or an interrupted campaign's ``runs.partial.csv``), typed as flown."""
     with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+        rows = list(csv.DictReader(f))
+    out = []
+    for r in rows:
+        t: dict[str, Any] = {}
+        for k, v in r.items():
+            if k in _STR_COLS:
+                t[k] = v
+            elif k in _BOOL_COLS:
+                t[k] = v == "True"
+            elif v == "":
+                t[k] = None
+            elif k in _INT_COLS:
+                t[k] = int(v)
+            else:
+                t[k] = float(v)
+        out.append(t)
+    return sorted(out, key=lambda r: r["case"])
+
+
+def report(csv_path: str, out: Path, no_plots: bool = False) -> int:
+    """Summary and plots of runs already flown (``orbit campaign --report runs.csv``)."""
+    path = Path(csv_path)
+    if not path.is_file():
+        raise ConfigError("--report", f"no such file {csv_path!r}", "give a campaign's runs.csv or runs.partial.csv")
+    try:
+        rows = read_csv(path)
+    except (ValueError, KeyError) as exc:
+        raise ConfigError("--report", f"not a campaign table: {exc}", "give a campaign's runs.csv") from None
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize_rows(rows)
+    summary.update(source=str(path), throughput_swarms_per_min=None, wall_s=None,
+                   cpu_s_per_swarm=sum(r["wall_s"] or 0.0 for r in rows) / max(1, len(rows)))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if not no_plots:
+        plot(out, rows, [])
+    _print(summary, out)
+    return 0 if summary["ok"] == summary["runs"] else 1
 
 
 def plot(out: Path, rows: list[dict], nmax: list[dict]) -> None:
@@ -528,6 +584,10 @@ def add_arguments(p) -> None:
     p.add_argument("--nmax-c", dest="nmax_c", help="also fly the ring N_max for these c values, e.g. 1.5,2,3")
     p.add_argument("--workers", type=int, default=None, help="local processes (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:8786 (instead of local processes)")
+    p.add_argument("--time-limit-s", dest="time_limit_s", type=float, default=None,
+                   help="stop after this wall time: cancel the swarms not flown, report those flown")
+    p.add_argument("--report", default=None, metavar="RUNS_CSV",
+                   help="fly nothing: summarise and plot a runs.csv (or an interrupted runs.partial.csv) into --out")
     p.add_argument("--out", default="out/campaign", help="output directory (default out/campaign)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -563,6 +623,8 @@ def _flagged(exc: ConfigError, args) -> ConfigError:
 
 
 def run(args) -> int:
+    if args.report:
+        return report(args.report, Path(args.out), args.no_plots)
     from rich.console import Console
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
@@ -571,6 +633,8 @@ def run(args) -> int:
     workers = args.workers if args.workers is not None else 2
     if workers < 1:
         raise ConfigError("--workers", f"must be >= 1, got {workers}", "use e.g. 2")
+    if args.time_limit_s is not None and not (math.isfinite(args.time_limit_s) and args.time_limit_s > 0):
+        raise ConfigError("--time-limit-s", f"must be > 0, got {args.time_limit_s:g}", "give seconds, e.g. 900")
     if args.scheduler and not re.fullmatch(r"(tcp|tls|inproc|ws|wss)://\S+", args.scheduler):
         raise ConfigError("--scheduler", f"must be an address like tcp://HOST:8786, got {args.scheduler!r}",
                           "give the Dask scheduler's address")
@@ -599,8 +663,9 @@ def run(args) -> int:
             pw.writerows(_formatted(r) for r in part)
             partial.flush()
 
+        deadline = None if args.time_limit_s is None else time.monotonic() + args.time_limit_s
         try:
-            rows = execute(cases, workers=workers, scheduler=args.scheduler, on_done=done)
+            rows = execute(cases, workers=workers, scheduler=args.scheduler, on_done=done, deadline=deadline)
         finally:
             partial.close()
         nmax = []
@@ -619,7 +684,8 @@ def run(args) -> int:
     write_csv(out / "runs.csv", rows)
     (out / "runs.partial.csv").unlink()
     summary = summarize_rows(rows)
-    summary.update(command="orbit campaign " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["campaign"] else None,
+    summary.update(cases_planned=len(cases), stopped_at_time_limit=len(rows) < len(cases),
+                   time_limit_s=args.time_limit_s, command="orbit campaign " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["campaign"] else None,
                    wall_s=round(wall, 2), throughput_swarms_per_min=round(len(rows) / wall * 60.0, 1),
                    workers=None if args.scheduler else workers, scheduler=args.scheduler, cpu_count=os.cpu_count(),
                    nmax=nmax, spec={k: (list(v) if isinstance(v, tuple) else v) for k, v in spec.params.items()},
@@ -640,8 +706,11 @@ def _print(s: dict, out: Path) -> None:
         return "-" if x is None else fmt.format(x)
 
     c = Console()
-    c.print(f"{s['runs']} swarms in {s['wall_s']:.1f} s ({s['throughput_swarms_per_min']:.0f} swarms/min): "
-            f"{s['ok']} ok, {s['converged']} converged, {s['deadlocks']} deadlocks, {s['timeouts']} timeouts, "
+    if s.get("stopped_at_time_limit"):
+        c.print(f"[yellow]time limit {s['time_limit_s']:g} s: {s['runs']} of {s['cases_planned']} swarms flown[/]")
+    head = (f"{s['runs']} swarms in {s['wall_s']:.1f} s ({s['throughput_swarms_per_min']:.0f} swarms/min)"
+            if s.get("wall_s") is not None else f"{s['runs']} swarms (from {s.get('source')})")
+    c.print(f"{head}: {s['ok']} ok, {s['converged']} converged, {s['deadlocks']} deadlocks, {s['timeouts']} timeouts, "
             f"{s['errors']} errors")
     c.print(f"separation: {s['runs_below_safety_distance']} runs below the safety distance "
             f"(smallest distance / safety distance {f(s['min_separation_over_safety_min'])}); "

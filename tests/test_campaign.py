@@ -41,6 +41,23 @@ def test_a_random_campaign_flies_checks_and_scores_every_swarm(tmp_path, capsys)
     for png in ("ratio_hist.png", "min_separation.png", "nmax_vs_c.png"):
         assert (out / png).stat().st_size > 5000
     assert "swarms/min" in capsys.readouterr().out
+    # the same figures again from the table alone
+    assert main(["campaign", "--report", str(out / "runs.csv"), "--no-plots", "--out", str(tmp_path / "r")]) == rc
+    again = json.loads((tmp_path / "r" / "summary.json").read_text())
+    for key in ("runs", "ok", "converged", "deadlocks", "runs_below_safety_distance", "runs_with_bound_violations"):
+        assert again[key] == summary[key]
+    assert again["ratio_median"] == pytest.approx(summary["ratio_median"], rel=1e-5)
+
+
+def test_a_time_limit_stops_the_campaign_and_reports_what_was_flown(tmp_path):
+    out = tmp_path / "t"
+    rc = main(["campaign", "--runs", "40", "--seed", "2", "--n", "2-3", "--workers", "2", "--time-limit-s", "0.01",
+               "--quiet", "--no-plots", "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    rows = _rows(out)
+    assert 0 < len(rows) < 40 and summary["runs"] == len(rows) and summary["cases_planned"] == 40
+    assert summary["stopped_at_time_limit"] is True
+    assert rc == (0 if summary["ok"] == len(rows) else 1)
 
 
 def test_cases_are_deterministic_and_a_run_is_reproducible():
@@ -75,6 +92,7 @@ def test_a_yaml_sweep_flies_every_combination(tmp_path):
     (["--runs", "0"], "--runs"),
     (["--workers", "0"], "--workers"),
     (["--scheduler", "localhost"], "--scheduler"),
+    (["--time-limit-s", "-5"], "--time-limit-s"),
     (["--safety-distance-m", "2"], "--safety-distance-m"),     # below 2 r_uav: no valid law
     (["--n", "12", "--radius-m", "300", "--clearance-c", "3", "--v-c-mps", "10", "--omega-max-radps", "0.1"], "--n"),   # more than the circle can take
 ])
