@@ -2,7 +2,10 @@
 where every UAV flew (every recorded sample), so an optimised simulator or law can be checked
 bit for bit against a reference recorded before the optimisation.
 
-    python -m tests.sim_fingerprint > tests/data/sim_reference.json   # re-record (only on purpose)
+    python -m tests.sim_fingerprint --reference > tests/data/sim_reference.json   # re-record (on purpose)
+
+``--reference`` records with the unoptimised simulator (tests/reference_kinematic.py), the
+default with ``sitl.kinematic``. The file also keeps the hash of companion/law.py it was made with.
 """
 from __future__ import annotations
 
@@ -49,7 +52,10 @@ def fingerprint(res) -> dict:
 
 
 def main() -> int:
-    out = {name: fingerprint(simulate(sc)) for name, sc in cases()}
+    sim = simulate
+    if "--reference" in sys.argv[1:]:
+        from tests.reference_kinematic import simulate as sim
+    out = {name: fingerprint(sim(sc)) for name, sc in cases()}
     out["_law_sha256"] = hashlib.sha256((Path(__file__).parents[1] / "companion" / "law.py").read_bytes()).hexdigest()
     json.dump(out, sys.stdout, indent=1)
     sys.stdout.write("\n")

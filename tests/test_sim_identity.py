@@ -52,10 +52,12 @@ def test_a_pair_closer_than_the_safety_distance_is_counted_every_step():
     assert fast.violation_steps == ref.violation_steps and fast.min_sep_m == ref.min_sep_m
 
 
-def test_the_recorded_reference_of_main_still_holds_for_the_law_it_was_recorded_on():
-    """tests/data/sim_reference.json was recorded with main a331ccb's simulator and law. While the
-    law is unchanged the optimised simulator reproduces it; a deliberate change of the law's
-    behaviour re-records it (python -m tests.sim_fingerprint > tests/data/sim_reference.json)."""
+def test_the_recorded_reference_still_holds_for_the_law_it_was_recorded_on():
+    """tests/data/sim_reference.json was recorded with the unoptimised simulator (first on main
+    a331ccb's, before the optimisation, then re-recorded with tests/reference_kinematic.py when the
+    law changed). While the law is unchanged the optimised simulator reproduces it; a deliberate
+    change of the law's behaviour re-records it
+    (python -m tests.sim_fingerprint --reference > tests/data/sim_reference.json)."""
     ref = json.loads((Path(__file__).parent / "data" / "sim_reference.json").read_text())
     law = (Path(__file__).parents[1] / "companion" / "law.py").read_bytes()
     import hashlib
