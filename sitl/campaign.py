@@ -548,15 +548,18 @@ def plot(out: Path, rows: list[dict], nmax: list[dict]) -> None:
     if nmax:
         ax.plot([d["c"] for d in nmax], [d["n_max"] for d in nmax], "o-", color="tab:red",
                 label="N_max flown (ring of starts, tools/nmax.py)")
-    # what the campaign flew: the largest N that converged per c bin, against its capacity
-    conv = [(float(r["clearance_c"]), int(r["n"]) / max(1, int(r["n_cap"]))) for r in rows if r.get("converged")]
-    if conv:
-        ax2 = ax.twinx()
-        ax2.plot([c for c, _ in conv], [f for _, f in conv], ".", ms=2, alpha=0.3, color="tab:blue")
-        ax2.set_ylabel("campaign: N / N_cap of converged swarms", color="tab:blue")
+    # what the campaign flew: its largest N per c (all of them converged or not, marked)
+    flown = [(float(r["clearance_c"]), int(r["n"]), bool(r.get("converged"))) for r in rows
+             if r.get("clearance_c") not in (None, "") and r.get("n") not in (None, "")]
+    if flown:
+        ax.plot([c for c, _, ok in flown if ok], [n for _, n, ok in flown if ok], ".", ms=2, alpha=0.25,
+                color="tab:blue", label="campaign swarms that converged (N, c)")
+        bad = [(c, n) for c, n, ok in flown if not ok]
+        if bad:
+            ax.plot([c for c, _ in bad], [n for _, n in bad], "x", color="k", label="campaign swarms that did not")
     ax.set_xlabel("clearance c")
     ax.set_ylabel("UAVs")
-    ax.set_title("N_max against c")
+    ax.set_title("N_max against c" + ("" if nmax else " (flown N_max: orbit campaign --nmax-c 1.5,2,3)"))
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
