@@ -67,7 +67,7 @@ def main() -> int:
     print(f"paper scenario (10 UAVs, dt {paper.sim.dt_s} s): {wall:.3f} s wall, {cpu:.3f} s CPU for "
           f"{res.t_end_s:.0f} s simulated ({res.steps} steps), {n_on}/10 on circle: "
           f"{res.t_end_s / wall:.0f}x real time wall, {res.t_end_s / cpu:.0f}x CPU, "
-          f"{res.t_end_s / bare:.0f}x CPU without recording  [target >= 2000x; main a331ccb: ~700x CPU]")
+          f"{res.t_end_s / bare:.0f}x CPU without recording  [target >= 2000x]")
     from sitl.campaign import make_cases, make_spec, run_case
     cases = make_cases(make_spec({"runs": 40, "seed": 1}))
     t0 = time.process_time()
