@@ -12,6 +12,7 @@ data counted in :attr:`bad_frames`).
 from __future__ import annotations
 
 import os
+import socket
 import struct
 import time
 from dataclasses import dataclass
@@ -58,6 +59,33 @@ def parse_autopilot_uri(uri: str, field: str = "--autopilot") -> AutopilotUri:
     raise ConfigError(field, f"{uri!r} is not a MAVLink connection string", fix)
 
 
+def open_connection(spec: AutopilotUri, uri: str, own_sysid: int, field: str = "--autopilot"):
+    """Open the transport; a device, host or address that can't be opened is a :class:`ConfigError`
+    naming ``field`` (never a traceback)."""
+    try:
+        if spec.kind != "serial":  # an unknown host is refused now, not as silence later (udpout resolves lazily)
+            host, _, port = spec.device.partition(":")[2].rpartition(":")
+            socket.getaddrinfo(host, int(port), type=socket.SOCK_DGRAM)
+        if spec.kind == "serial":
+            return mavutil.mavlink_connection(spec.device, baud=spec.baud, source_system=own_sysid,
+                                              source_component=COMPONENT_ID, autoreconnect=True)
+        return mavutil.mavlink_connection(spec.device, source_system=own_sysid, source_component=COMPONENT_ID,
+                                          retries=1)
+    except ModuleNotFoundError as exc:  # pyserial is a dependency; a broken install says so
+        raise ConfigError(field, f"{uri!r} needs the '{exc.name}' module", "pip install pyserial") from None
+    except Exception as exc:  # noqa: BLE001 - OSError, serial.SerialException, socket.gaierror, ValueError
+        if spec.kind == "serial":
+            why = getattr(exc, "strerror", None) or str(exc).split(":")[0] or type(exc).__name__
+            fix = "check the device exists (ls /dev/tty*), the baud, and that you are in group dialout"
+        else:
+            why = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+            fix = {"tcp": "start the autopilot (or mavlink-router) first, or check HOST:PORT",
+                   "udpin": "listen on an address of this host, e.g. udpin:0.0.0.0:14550, on a free port",
+                   "tcpin": "listen on an address of this host, on a free port"}.get(
+                       spec.kind, "check the host name and port")
+        raise ConfigError(field, f"cannot open {uri!r}: {' '.join(str(why).split())}", fix) from None
+
+
 def is_autopilot_heartbeat(msg, sysid: int) -> bool:
     """The heartbeat of the autopilot we fly: its sysid, component 1, not a GCS/companion/gimbal."""
     return (msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == sysid
@@ -92,12 +120,7 @@ class AutopilotLink:
         self.uri = uri
         self.own_sysid = own_sysid
         self.target_sysid = own_sysid if target_sysid is None else target_sysid
-        if spec.kind == "serial":
-            self._conn = mavutil.mavlink_connection(spec.device, baud=spec.baud, source_system=own_sysid,
-                                                    source_component=COMPONENT_ID, autoreconnect=True)
-        else:
-            self._conn = mavutil.mavlink_connection(spec.device, source_system=own_sysid,
-                                                    source_component=COMPONENT_ID)
+        self._conn = open_connection(spec, uri, own_sysid)
         self._conn.first_byte = False  # never let a hostile first byte switch us to MAVLink 1
         self._parser = self._new_parser()
         self._enc = mavlink.MAVLink(None, srcSystem=own_sysid, srcComponent=COMPONENT_ID)

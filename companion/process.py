@@ -93,9 +93,10 @@ class Companion:
         uri = peers_uri or cfg.peers.uri
         try:
             transport = make_transport(uri)
-        except PeerBusError as exc:
+        except (PeerBusError, OSError) as exc:   # OSError: unknown host, address not on this host
             self.link.close()
-            raise ConfigError("--peers", str(exc), "use relay:HOST:PORT, udp-bcast:PORT or udp-mcast:GROUP:PORT") from None
+            raise ConfigError("--peers" if peers_uri else "peers.uri", getattr(exc, "strerror", None) or str(exc),
+                              "use relay:HOST:PORT, udp-bcast:PORT or udp-mcast:GROUP:PORT") from None
         self.bus = PeerBus(self.vid, transport, cfg.peers.swarm_ids, cfg.peers.timeout_s, cfg.peers.signing_key,
                            orbit_rate_hz=cfg.peers.rate_hz, global_position_rate_hz=cfg.peers.rate_hz)
         self.want_engage = engage
