@@ -13,30 +13,29 @@ EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, like every other bad input
-        sys.stderr.write(f"orbit: error: {message} (fix: see 'orbit {self.prog.split()[-1]} --help')\n")
+        text = " ".join(str(message).split())
+        if "(fix:" not in text:
+            text += f" (fix: see '{self.prog} --help')"
+        sys.stderr.write(f"{self.prog}: error: {text}\n")
         sys.exit(EXIT_BAD_INPUT)
 
 
 def _simulate(args) -> int:
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
     from sitl.kinematic import simulate
-    from sitl.record import plot, summarize, write_summary, write_trajectory
-    from .scenario import load_scenario
+    from sitl.record import BackgroundPlot, summarize, write_summary, write_trajectory
+    from .argcheck import out_dir
+    from .progress import Progress
+    from .scenario import check_starts, load_scenario
 
     scenario = load_scenario(args.scenario)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    console = Console(stderr=True)
-    t_max = scenario.sim.t_max_s
-    with Progress(TextColumn("[bold]simulate[/] {task.description}"), BarColumn(),
-                  TextColumn("t={task.completed:>6.0f}/{task.total:.0f} s"), TimeElapsedColumn(),
-                  console=console, transient=True, disable=args.quiet) as prog:
-        task = prog.add_task(scenario.name, total=t_max)
-
+    for w in check_starts(scenario):
+        sys.stderr.write(f"orbit simulate: warning: {w}\n")
+    out = out_dir(args.out, "--out")
+    n = len(scenario.uavs)
+    plotter = None if args.no_plots else BackgroundPlot()   # matplotlib loads while the swarm flies
+    with Progress("simulate", scenario.sim.t_max_s, disable=args.quiet) as prog:
         def progress(t_s, n_on):
-            prog.update(task, completed=t_s, description=f"{scenario.name}: {n_on}/{len(scenario.uavs)} on circle")
+            prog.update(t_s, f"{n_on}/{n} on circle")
 
         res = simulate(scenario, sample_s=args.sample_s, progress=progress)
     summary = summarize(res.rows, scenario.params, bound_violations=res.bound_violations,
@@ -44,13 +43,15 @@ def _simulate(args) -> int:
                         violation_steps=res.violation_steps, t_end_s=res.t_end_s)
     summary["run"]["scenario"] = scenario.name
     summary["run"]["source"] = "kinematic"
+    if plotter is not None:
+        plotter.submit(out, res.rows, scenario.params, summary, scenario.name)
     write_trajectory(out / "trajectory.csv", res.rows)
     write_summary(out / "summary.json", summary)
     (out / "decisions.log").write_text("".join(f"{tr.t_s:9.2f} uav {tr.uav_id:3d} {tr.mode:20s} {tr.reason}\n"
                                                for tr in res.transitions))
-    if not args.no_plots:
-        plot(out, res.rows, scenario.params, summary, scenario.name)
     print_table(summary, out)
+    if plotter is not None and (err := plotter.wait()) is not None:
+        sys.stderr.write(f"orbit simulate: plots not written: {err}\n")
     return EXIT_OK if summary["run"]["ok"] else EXIT_FAIL
 
 
@@ -82,54 +83,93 @@ def print_table(summary: dict, out: Path | None = None) -> None:
     c.print(verdict + (f"   outputs: {out}/" if out else ""))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="orbit", description=__doc__.split("\n")[0].strip() if __doc__ else None)
-    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+DESCRIPTION = ("Companion-computer guidance for a fixed-wing swarm: bring N UAVs onto one objective circle "
+               "(decentralized FSM coordination), on the kinematic simulator, the JSBSim SITL or real ArduPlane. "
+               "Exit status: 0 ok, 1 ran but not ok, 2 bad input (one line on stderr naming the field and the fix).")
 
-    s = sub.add_parser("simulate", help="fly a scenario on the kinematic simulator (paper eq. 1)")
+#: name -> (module with add_arguments(parser) and run(args), one-line help). Imported only when the
+#: subcommand is the one asked for, so ``orbit --help`` loads nothing heavy.
+SUBCOMMANDS = {
+    "simulate": (None, "fly a scenario on the kinematic simulator (paper eq. 1)"),
+    "demo": ("companion.demo", "fly a scenario end to end: JSBSim + one companion per UAV + relay"),
+    "sitl": ("sitl.jsbsim.cli", "start JSBSim aircraft that speak MAVLink like ArduPlane"),
+    "companion": ("companion.process", "run one UAV's companion against its autopilot"),
+    "radio": ("sitl.peer_radio", "run the loopback peer-radio relay (range, loss, latency)"),
+    "preflight": ("companion.preflight", "preflight checks against one autopilot or a swarm"),
+    "envelope": ("companion.envelope", "go/no-go: is the mission flyable in this wind?"),
+    "analyze": ("companion.analyze", "analyse a flight's companion logs"),
+    "replay": ("companion.replay", "re-run the law on recorded inputs and diff the decisions"),
+}
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("orbit-companion")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+class _VersionAction(argparse.Action):
+    """``--version``; the package metadata is read only when asked (it costs 50 ms)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        sys.stdout.write(f"orbit-companion {_version()}\n")
+        parser.exit(0)
+
+
+def _add_simulate_arguments(s) -> None:
+    from .argcheck import real
     s.add_argument("scenario", nargs="?", default=None,
                    help="scenario YAML (default: the bundled paper scenario, 10 UAVs)")
     s.add_argument("--out", default="out/simulate", help="output directory (default out/simulate)")
-    s.add_argument("--sample-s", type=float, default=0.5, help="trajectory sample period, s (default 0.5)")
+    s.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=0.5,
+                   help="trajectory sample period, s (default 0.5)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_simulate)
 
-    _optional_subcommands(sub)
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``orbit`` parser. With ``only``, just that subcommand's module is imported and given its
+    arguments (the others appear in the help by name); without, every subcommand is built."""
+    ap = _Parser(prog="orbit", description=DESCRIPTION)
+    ap.add_argument("--version", action=_VersionAction, help="print the installed version and exit")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    for name, (module, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if only is not None and name != only:
+            continue
+        if module is None:
+            _add_simulate_arguments(p)
+            continue
+        import importlib
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+        p.set_defaults(func=mod.run)
     return ap
 
 
-def _optional_subcommands(sub) -> None:
-    """Subcommands that live in their own modules, each with add_arguments(parser) and run(args)."""
-    import importlib
-
-    for name, module, help_text in (
-        ("sitl", "sitl.jsbsim.cli", "start JSBSim aircraft that speak MAVLink like ArduPlane"),
-        ("radio", "sitl.peer_radio", "run the loopback peer-radio relay (range, loss, latency)"),
-        ("companion", "companion.process", "run one UAV's companion against its autopilot"),
-        ("demo", "companion.demo", "fly a scenario end to end: JSBSim + one companion per UAV + relay"),
-        ("preflight", "companion.preflight", "preflight checks against one autopilot or a swarm"),
-        ("analyze", "companion.analyze", "analyse a flight's companion logs"),
-        ("replay", "companion.replay", "re-run the law on recorded inputs and diff the decisions"),
-        ("envelope", "companion.envelope", "go/no-go: is the mission flyable in this wind?"),
-    ):
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name and (exc.name == module or module.startswith(exc.name + ".")):
-                continue  # not built yet
-            raise
-        p = sub.add_parser(name, help=help_text)
-        mod.add_arguments(p)
-        p.set_defaults(func=mod.run)
+def _chosen(argv: list[str]) -> str | None:
+    """The subcommand named on the command line ('' when none is: then none needs importing)."""
+    for a in argv:
+        if a in SUBCOMMANDS:
+            return a
+        if not a.startswith("-"):
+            return ""
+    return ""
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(_chosen(argv)).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except ConfigError as exc:
-        sys.stderr.write(f"orbit {args.command}: error: {exc}\n")
+        sys.stderr.write(f"orbit {args.command}: error: {' '.join(str(exc).split())}\n")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("interrupted\n")

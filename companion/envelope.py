@@ -64,23 +64,14 @@ def envelope(params: LawParams, wind_mps: float, roll_limit_deg: float = 45.0) -
 
 
 def _load_params(path: str) -> LawParams:
-    import yaml
+    from .yamlfile import read_yaml
 
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(path, "no such file", "give a scenario or vehicle config YAML")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError:
-        raise ConfigError(path, "is not valid YAML", "fix the YAML syntax") from None
+    data = read_yaml(path, "a scenario or vehicle config YAML file")
     if isinstance(data, dict) and "uavs" in data:
         from .scenario import parse_scenario
         return parse_scenario(data, path).params
-    try:
-        from .vehicle import load_vehicle_config  # the companion's vehicle config
-    except ImportError:
-        raise ConfigError(path, "is not a scenario (no 'uavs')", "give a scenario file") from None
-    return load_vehicle_config(path).params
+    from .vehicle import parse_vehicle_config  # the companion's vehicle or swarm config (shared blocks)
+    return parse_vehicle_config(data, None, path, id_flag=None).params
 
 
 def add_arguments(p) -> None:

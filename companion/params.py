@@ -30,6 +30,14 @@ class ConfigError(ValueError):
 
 
 def _number(path: str, value: Any) -> float:
+    if isinstance(value, str):
+        try:
+            float(value)
+        except ValueError:
+            pass
+        else:  # YAML 1.1 reads 3e3 (no dot) as text
+            raise ConfigError(path, f"is the text {value!r}, not a number (YAML needs a dot: 3.0e3)",
+                              "write it as a plain number, e.g. 3000 or 3.0e3")
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(path, f"must be a number, got {value!r}", "write a plain number")
     out = float(value)
@@ -121,7 +129,13 @@ class Circle:
                 raise ConfigError(p, f"must be [east_m, north_m], got {v!r}", "write two numbers in brackets")
             return (_number(p + "[0]", v[0]), _number(p + "[1]", v[1]))
 
-        out = _from_mapping(cls, path, data, {"center_m": center, "radius_m": _positive}, {"radius_m"})
+        def radius(p, v):
+            r = _positive(p, v)
+            if r > 1.0e5:
+                raise ConfigError(p, f"must be <= 100 km, got {v!r}", "give the circle's radius in metres")
+            return r
+
+        out = _from_mapping(cls, path, data, {"center_m": center, "radius_m": radius}, {"radius_m"})
         return out
 
 @dataclass(frozen=True)

@@ -23,8 +23,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from .params import ConfigError, LawParams, Airframe, Circle, Coordination, check_keys, _number, _positive, _non_negative
 
 BUNDLED = {"paper_10uav": "paper_10uav.yaml"}
@@ -87,8 +85,29 @@ class Scenario:
 _TOP_KEYS = {"name", "circle", "airframe", "coordination", "sim", "uavs", "origin", "wind", "mission", "description"}
 
 
+#: starts and circles farther than this from the origin are refused (typos like 1e300 overflow the geometry)
+MAX_EXTENT_M = 1.0e6
+
+
+def _seed(path: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2 ** 31:
+        raise ConfigError(path, f"must be an integer 0..2147483647, got {value!r}", "write e.g. seed: 1")
+    return value
+
+
+def _coord(path: str, value: Any) -> float:
+    out = _number(path, value)
+    if abs(out) > MAX_EXTENT_M:
+        raise ConfigError(path, f"must be within {MAX_EXTENT_M:g} m of the origin, got {value!r}",
+                          "give metres East/North of the origin")
+    return out
+
+
 def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
     """Validate a scenario mapping; raise :class:`ConfigError` naming the first bad field."""
+    if not isinstance(data, dict):
+        raise ConfigError(source, f"must be a mapping of keys (circle, airframe, uavs, ...), got {type(data).__name__}",
+                          "see the scenario layout in the README")
     raw = check_keys("", data, _TOP_KEYS, {"circle", "airframe", "uavs"})
     name = raw.get("name", Path(source).stem)
     if not isinstance(name, str) or not name:
@@ -120,7 +139,7 @@ def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
     wind = Wind(_non_negative("wind.speed_mps", w.get("speed_mps", 0.0)),
                 _number("wind.from_deg", w.get("from_deg", 0.0)) % 360.0,
                 _non_negative("wind.turbulence", w.get("turbulence", 0.0)),
-                int(w.get("seed", 1)))
+                _seed("wind.seed", w.get("seed", 1)))
     if wind.turbulence > 7:
         raise ConfigError("wind.turbulence", f"must be a Dryden severity 0..7, got {wind.turbulence:g}", "use 0 to 7")
 
@@ -143,7 +162,7 @@ def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
             raise ConfigError(f"{path}.id", f"duplicate id {uid}", "give every UAV its own id")
         seen.add(uid)
         alt = d.get("alt_m")
-        uavs.append(UavStart(uid, _number(f"{path}.x_m", d["x_m"]), _number(f"{path}.y_m", d["y_m"]),
+        uavs.append(UavStart(uid, _coord(f"{path}.x_m", d["x_m"]), _coord(f"{path}.y_m", d["y_m"]),
                              math.radians(_number(f"{path}.theta_deg", d["theta_deg"])),
                              None if alt is None else _positive(f"{path}.alt_m", alt)))
     return Scenario(name, params, tuple(uavs), sim, origin, wind, mission_alt, raw)
@@ -151,22 +170,13 @@ def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Load a scenario file, or the bundled paper scenario when ``path`` is None or a bundled name."""
+    from .yamlfile import parse_yaml, read_yaml
+
     if path is None or str(path) in BUNDLED:
         key = "paper_10uav" if path is None else str(path)
         text = resources.files("companion").joinpath("data", "scenarios", BUNDLED[key]).read_text()
-        source = key
-    else:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(str(path), "no such file", "give the path of a scenario YAML file")
-        text, source = p.read_text(), str(p)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise ConfigError(source, f"is not valid YAML{where}", "fix the YAML syntax") from None
-    return parse_scenario(data, source)
+        return parse_scenario(parse_yaml(text, key), key)
+    return parse_scenario(read_yaml(path, "a scenario YAML file"), str(path))
 
 
 def dump_scenario_dict(name: str, params: LawParams, starts: list[UavStart], dt_s: float = 0.05,
@@ -188,3 +198,50 @@ def dump_scenario_dict(name: str, params: LawParams, starts: list[UavStart], dt_
         "sim": {"dt_s": dt_s, "t_max_s": t_max_s},
         "uavs": [{"id": u.id, "x_m": u.x_m, "y_m": u.y_m, "theta_deg": math.degrees(u.theta_rad)} for u in starts],
     }
+
+
+def assumption1_conflicts(scenario: Scenario) -> list[tuple[int, int]]:
+    """Pairs of UAV ids whose starts break the paper's Assumption 1: the squares of edge
+    ``2 (R_l + r_uav)`` centred on each initial (right) loiter circle, one edge parallel to the
+    corridor, overlap (see companion/geometry.py)."""
+    from .geometry import assumption1_square, squares_overlap
+
+    p = scenario.params
+    cx0, cy0 = p.circle.center_m
+    half = p.r_l_m + p.airframe.r_uav_m
+    sq = [(u.id, *assumption1_square(u.x_m - cx0, u.y_m - cy0, u.theta_rad, p.r_l_m)) for u in scenario.uavs]
+    out = []
+    # sort by x so only neighbours within one square diagonal are tested (N log N for big swarms)
+    sq.sort(key=lambda s: s[1][0])
+    reach = 2.0 * math.sqrt(2.0) * half
+    for a in range(len(sq)):
+        for b in range(a + 1, len(sq)):
+            if sq[b][1][0] - sq[a][1][0] > reach:
+                break
+            if squares_overlap(sq[a][1], sq[a][2], sq[b][1], sq[b][2], half):
+                out.append(tuple(sorted((sq[a][0], sq[b][0]))))
+    return sorted(out)
+
+
+def clearance_n_max(params: LawParams) -> int:
+    """The clearance rule's cap on N: every UAV joining needs an empty arc ``(c l_a + s)`` behind
+    its arrival point, so at most ``floor(2 pi R_o / (c l_a + s))`` fit on the circle. An upper
+    bound; ``tools/nmax.py`` measures the N the simulator actually brings on."""
+    return int(2.0 * math.pi / params.clearance_rad)
+
+
+def check_starts(scenario: Scenario, field: str = "uavs") -> list[str]:
+    """Refuse starts that break Assumption 1, naming the pairs (:class:`ConfigError`); return
+    warnings (N above the clearance rule's N_max) for the caller to print."""
+    bad = assumption1_conflicts(scenario)
+    if bad:
+        pairs = ", ".join(f"{a}-{b}" for a, b in bad[:5]) + (f" and {len(bad) - 5} more" if len(bad) > 5 else "")
+        raise ConfigError(field, f"UAVs {pairs} start too close: their Assumption-1 squares "
+                          f"(edge 2 (R_l + r_uav) = {2 * (scenario.params.r_l_m + scenario.params.airframe.r_uav_m):.0f} m "
+                          "about each initial loiter circle) overlap", "move the starts apart")
+    warnings = []
+    n, n_max = len(scenario.uavs), clearance_n_max(scenario.params)
+    if n > n_max:
+        warnings.append(f"{n} UAVs is more than the clearance rule's N_max = {n_max} for this circle "
+                        f"(2 pi R_o / (c l_a + s)): the rest loiter at their Decision Points and never join")
+    return warnings

@@ -28,8 +28,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from .params import (Airframe, Circle, ConfigError, Coordination, LawParams, _number, _positive, check_keys)
 
 G_MPS2 = 9.80665
@@ -140,7 +138,7 @@ def parse_mission(data: Any) -> Mission:
                    {"circle_lat_deg", "circle_lon_deg", "radius_m", "alt_m"})
     return Mission(_in("mission.circle_lat_deg", d["circle_lat_deg"], -85, 85, "use the circle centre's latitude"),
                    _in("mission.circle_lon_deg", d["circle_lon_deg"], -180, 180, "use the circle centre's longitude"),
-                   _positive("mission.radius_m", d["radius_m"]),
+                   _in("mission.radius_m", d["radius_m"], 1, 1e5, "give the circle's radius in metres (<= 100 km)"),
                    _in("mission.alt_m", d["alt_m"], 10, 10000, "use the mission height above home, m (>= 10)"))
 
 
@@ -203,10 +201,16 @@ def parse_guidance(data: Any) -> Guidance:
     )
 
 
-def parse_vehicle_config(data: Any, vehicle_id: int | None = None, source: str = "config") -> VehicleConfig:
-    """Validate a vehicle mapping or a swarm mapping (then ``vehicle_id`` picks the vehicle)."""
+def parse_vehicle_config(data: Any, vehicle_id: int | None = None, source: str = "config",
+                         id_flag: str | None = "--id") -> VehicleConfig:
+    """Validate a vehicle mapping or a swarm mapping (then ``vehicle_id`` picks the vehicle).
+
+    ``id_flag`` is the option that picks a vehicle of a swarm file in the calling command; None: the
+    command has none, and a swarm file with no ``vehicle_id`` gives its first vehicle (the shared
+    blocks are what such a command reads)."""
     if not isinstance(data, dict):
-        raise ConfigError(source, "must be a YAML mapping", "see companion/COMPANION.md for the layout")
+        raise ConfigError(source, f"must be a YAML mapping, got {type(data).__name__}",
+                          "see companion/COMPANION.md for the layout")
     if "vehicles" in data:
         raw = check_keys("", data, _SHARED | {"swarm", "vehicles"}, {"mission", "airframe", "peers", "vehicles"})
         check_keys("swarm", raw.get("swarm"), {"name", "description"})
@@ -221,21 +225,27 @@ def parse_vehicle_config(data: Any, vehicle_id: int | None = None, source: str =
         ids = tuple(d["id"] for d in entries)
         if len(set(ids)) != len(ids):
             raise ConfigError("vehicles", "has duplicate ids", "give every vehicle its own id")
-        if vehicle_id is None:
-            raise ConfigError("--id", "a swarm file needs the vehicle id", f"add --id (one of {list(ids)})")
-        match = [d for d in entries if d["id"] == vehicle_id]
+        if vehicle_id is None and id_flag is None:
+            vehicle_id = ids[0]
+        elif vehicle_id is None:
+            fix = ("give it as --swarm instead of --config" if id_flag == "--swarm"
+                   else f"add {id_flag} (one of {list(ids)})")
+            raise ConfigError(source, "is a swarm file: it needs the vehicle id", fix)
+        match = [(i, d) for i, d in enumerate(entries) if d["id"] == vehicle_id]
         if not match:
-            raise ConfigError("--id", f"vehicle {vehicle_id} is not in the swarm file", f"use one of {list(ids)}")
-        veh, default_ids = match[0], ids
+            raise ConfigError(id_flag or "id", f"vehicle {vehicle_id} is not in the swarm file", f"use one of {list(ids)}")
+        veh_index, veh = match[0]
+        veh_path, default_ids = f"vehicles[{veh_index}]", ids
     else:
         raw = check_keys("", data, _SHARED | {"vehicle"}, {"vehicle", "mission", "airframe", "peers"})
         veh = check_keys("vehicle", raw["vehicle"], _VEHICLE_KEYS, {"id"})
         veh["id"] = _sysid("vehicle.id", veh["id"])
         if vehicle_id is not None and vehicle_id != veh["id"]:
-            raise ConfigError("--id", f"{vehicle_id} differs from vehicle.id {veh['id']}", "drop --id or fix it")
-        default_ids = None
+            raise ConfigError(id_flag or "id", f"{vehicle_id} differs from vehicle.id {veh['id']}",
+                              f"drop {id_flag or 'the id'} or fix it")
+        veh_path, default_ids = "vehicle", None
     vid = veh["id"]
-    uri = _uri("vehicle.autopilot", veh["autopilot"]) if "autopilot" in veh else None
+    uri = _uri(f"{veh_path}.autopilot", veh["autopilot"]) if "autopilot" in veh else None
     mission = parse_mission(raw["mission"])
     params = LawParams(Airframe.from_dict(raw["airframe"]), Circle(mission.radius_m, (0.0, 0.0)),
                        Coordination.from_dict(raw.get("coordination")))
@@ -251,19 +261,12 @@ def parse_vehicle_config(data: Any, vehicle_id: int | None = None, source: str =
 
 
 def load_yaml(path: str | Path) -> Any:
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(str(path), "no such file", "give the path of a vehicle or swarm YAML file")
-    try:
-        return yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise ConfigError(str(path), f"is not valid YAML{where}", "fix the YAML syntax") from None
+    from .yamlfile import read_yaml
+    return read_yaml(path, "a vehicle or swarm YAML file")
 
 
-def load_vehicle_config(path: str | Path, vehicle_id: int | None = None) -> VehicleConfig:
-    return parse_vehicle_config(load_yaml(path), vehicle_id, str(path))
+def load_vehicle_config(path: str | Path, vehicle_id: int | None = None, id_flag: str | None = "--id") -> VehicleConfig:
+    return parse_vehicle_config(load_yaml(path), vehicle_id, str(path), id_flag)
 
 
 def swarm_ids_of(path: str | Path) -> list[int]:

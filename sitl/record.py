@@ -183,12 +183,12 @@ def plot(out_dir: Path, rows: Sequence[Sequence], params: LawParams, summary: di
             ax.plot([r[2] for r in marks], [r[3] for r in marks], ".", color=col, ms=3)
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
-        ax.set_title(f"t = {ts:.0f} s")
+        ax.set_title(f"t = {ts:.0f} s", y=1.01)  # y given: no costly automatic title placement
         ax.set_xlabel("East of centre (m)")
     axes[0].set_ylabel("North of centre (m)")
     fig.suptitle((title + ": " if title else "") + "paths (dots every 100 s; thick = collision-avoidance loiters)")
-    fig.tight_layout()
-    fig.savefig(out_dir / "trajectory.png", dpi=110)
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.09, top=0.88, wspace=0.18)  # fixed: tight_layout costs 0.3 s
+    fig.savefig(out_dir / "trajectory.png", dpi=100)
     plt.close(fig)
 
     sep = [(t, d) for t, d in summary.get("separation", []) if math.isfinite(d)]
@@ -200,7 +200,66 @@ def plot(out_dir: Path, rows: Sequence[Sequence], params: LawParams, summary: di
     ax.set_ylabel("m")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
-    ax.set_title((title + ": " if title else "") + "minimum separation")
-    fig.tight_layout()
-    fig.savefig(out_dir / "separation.png", dpi=110)
+    ax.set_title((title + ": " if title else "") + "minimum separation", y=1.01)
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.13, top=0.9)
+    fig.savefig(out_dir / "separation.png", dpi=100)
     plt.close(fig)
+
+
+class BackgroundPlot:
+    """Draw the plots in a forked child that imports matplotlib while the caller computes (the
+    import alone costs ~0.4 s): ``bp = BackgroundPlot(); ...; bp.submit(out_dir, rows, params,
+    summary, title); ...; bp.wait()``. Falls back to drawing inline where fork is unavailable."""
+
+    def __init__(self):
+        import multiprocessing as mp
+
+        self._proc = self._conn = None
+        try:
+            ctx = mp.get_context("fork")
+        except ValueError:
+            return
+        parent, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_plot_child, args=(child,), daemon=True)
+        self._proc.start()
+        child.close()
+        self._conn = parent
+
+    def submit(self, out_dir: Path, rows, params: LawParams, summary: dict, title: str = "") -> None:
+        if self._proc is None:
+            plot(out_dir, rows, params, summary, title)
+            return
+        self._conn.send((Path(out_dir), list(rows), params, summary, title))
+
+    def cancel(self) -> None:
+        if self._proc is not None:
+            self._conn.close()
+            self._proc.join(5)
+            self._proc = None
+
+    def wait(self) -> str | None:
+        """Block until the plots are written; the child's error text, if it failed."""
+        if self._proc is None:
+            return None
+        try:
+            err = self._conn.recv()
+        except EOFError:
+            err = "the plotting process died"
+        self._proc.join(10)
+        self._proc = None
+        return err
+
+
+def _plot_child(conn) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401 - the import is the point: it overlaps the parent's work
+    try:
+        job = conn.recv()
+    except EOFError:
+        return
+    try:
+        plot(*job)
+        conn.send(None)
+    except Exception as exc:  # noqa: BLE001 - reported by the parent, one line
+        conn.send(f"{type(exc).__name__}: {exc}")
