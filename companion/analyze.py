@@ -19,14 +19,21 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import sys
 from collections import defaultdict
 from pathlib import Path
 
 from .params import ConfigError
-from .replay import params_from_log
+from .replay import bad_record, params_from_log, read_jsonl
 from .types import Mode
 
 G = 9.80665
+
+
+def _dir_key(p: Path):
+    """uav2 before uav10: numbers inside names compare as numbers."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(p))]
 
 
 def find_logs(paths: list[str]) -> tuple[list[Path], Path | None]:
@@ -56,42 +63,92 @@ def find_logs(paths: list[str]) -> tuple[list[Path], Path | None]:
     return sorted(set(dirs)), truth
 
 
-def _jsonl(path: Path) -> list[dict]:
-    out = []
-    if not path.is_file():
-        return out
-    with open(path) as f:
-        for line in f:
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue    # a torn last line
-    return out
+def _jsonl(path: Path, required: bool) -> list[dict]:
+    return [rec for _, rec in read_jsonl(path, required)]
 
 
 class CompanionLog:
     def __init__(self, d: Path):
         self.dir = d
-        self.inputs = _jsonl(d / "inputs.jsonl")
-        self.decisions = _jsonl(d / "decisions.jsonl")
+        self.inputs = _jsonl(d / "inputs.jsonl", True)
+        self.decisions = _jsonl(d / "decisions.jsonl", False)
         eng = [r for r in self.inputs if "engage" in r]
         if not eng:
-            raise ConfigError(str(d / "inputs.jsonl"), "has no engage line", "analyse a flight that engaged")
-        self.uav_id = int(eng[0]["uav_id"])
-        self.params = params_from_log(eng[0]["params"])
-        self.ticks = [r for r in self.inputs if "own" in r]
-        offs = sorted(r["wall"] - r["t"] for r in self.decisions if r.get("t") is not None and r.get("wall"))
-        self.wall_offset = offs[len(offs) // 2] if offs else 0.0
+            raise ConfigError(str(d / "inputs.jsonl"), "has no engage line (the companion never engaged)",
+                              "analyse a flight that engaged")
+        try:
+            self.uav_id = int(eng[0]["uav_id"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise bad_record(d / "inputs.jsonl", 0, exc) from None
+        self.params = params_from_log(eng[0].get("params"), str(d / "inputs.jsonl"))
+        self.ticks = []
+        for n, r in enumerate(self.inputs, 1):
+            if "own" not in r:
+                continue
+            try:   # the shape every reader below relies on
+                own, cmd, peers = r["own"], r["cmd"], r["peers"]
+                if len(own) != 4 or len(cmd) != 3 or not isinstance(peers, list):
+                    raise ValueError("own/cmd/peers have the wrong length")
+                float(r["t"]), Mode(int(cmd[0])), float(cmd[1]), float(cmd[2])
+                [int(p[0]) for p in peers]
+            except (KeyError, TypeError, ValueError, IndexError) as exc:
+                raise bad_record(d / "inputs.jsonl", n, exc) from None
+            self.ticks.append(r)
+        # autopilot time against wall time, least squares: t = clock_a + clock_b * wall. In a sped-up SITL
+        # the slope is the speedup; a real autopilot's is 1 and its offset its boot time.
+        pts = [(float(r["wall"]), float(r["t"])) for r in self.decisions
+               if isinstance(r.get("t"), (int, float)) and isinstance(r.get("wall"), (int, float))]
+        pts += [(w, t) for w, t in ((r.get("wall"), r.get("t")) for r in self.inputs if "engage" in r)
+                if isinstance(w, (int, float)) and isinstance(t, (int, float))]
+        self.clock_a, self.clock_b = _fit(pts)
+        self.tick_times = [float(r["t"]) for r in self.ticks]
+
+    def to_wall(self, t: float) -> float:
+        return (t - self.clock_a) / self.clock_b
+
+
+def _fit(pts: list[tuple[float, float]]) -> tuple[float, float]:
+    """(a, b) of t = a + b wall; b = 1 when there is too little to fit."""
+    if len(pts) < 2:
+        return ((pts[0][1] - pts[0][0]) if pts else 0.0), 1.0
+    n = len(pts)
+    mw = sum(w for w, _ in pts) / n
+    mt = sum(t for _, t in pts) / n
+    sww = sum((w - mw) ** 2 for w, _ in pts)
+    if sww < 1e-9:
+        return mt - mw, 1.0
+    b = sum((w - mw) * (t - mt) for w, t in pts) / sww
+    if not b > 1e-3:
+        b = 1.0
+    return mt - b * mw, b
+
+
+def to_reference(c: "CompanionLog", ref: "CompanionLog", t: float) -> float:
+    """``c``'s autopilot time ``t`` on ``ref``'s clock (identity for companions of one SITL, whose
+    aircraft share the sim clock)."""
+    if abs(c.clock_a - ref.clock_a) < 1e-6 and abs(c.clock_b - ref.clock_b) < 1e-9:
+        return t
+    return ref.clock_a + ref.clock_b * c.to_wall(t)
+
+
+def shared_clock(logs: list["CompanionLog"]) -> bool:
+    """Do the companions fly on one clock (one SITL's sim time)? Their fits agree to a second over the flight."""
+    ref = logs[0]
+    for c in logs[1:]:
+        for t in (c.tick_times[:1] + c.tick_times[-1:]):
+            if abs(to_reference(c, ref, t) - t) > 1.0:
+                return False
+    return True
 
 
 def rows_from_logs(logs: list[CompanionLog], sample_s: float) -> list[tuple]:
-    base = min(c.wall_offset for c in logs)
+    same = shared_clock(logs)
     rows = []
     for c in logs:
-        shift = c.wall_offset - base
         last = -math.inf
         for r in c.ticks:
-            t = round((r["t"] + shift) / sample_s) * sample_s
+            t_ref = r["t"] if same else to_reference(c, logs[0], r["t"])
+            t = round(t_ref / sample_s) * sample_s
             if t <= last:
                 continue
             last = t
@@ -118,19 +175,41 @@ def timeline(c: CompanionLog) -> list[dict]:
     return out
 
 
-def peers_report(c: CompanionLog) -> dict:
+def peers_report(c: CompanionLog, by_id: dict[int, CompanionLog] | None = None, same_clock: bool = True) -> dict:
+    """How often each peer was in the law's view, and each drop judged on the autopilot (sim) clock:
+    a drop is *real* when the peer's own log shows it published nothing for the reported silence
+    (or its log is not given); otherwise the peer kept publishing on the sim clock and the observer
+    received it late: its host fell behind the autopilot clock (a sped-up SITL on a busy machine:
+    0.2 s of wall is 1.6 s of sim at 8x). Real drops are flagged; late deliveries are counted."""
+    import bisect
+
     seen = defaultdict(int)
     for r in c.ticks:
         for p in r["peers"]:
             seen[int(p[0])] += 1
     stats = [r for r in c.decisions if r.get("event") == "stats"]
     last = stats[-1] if stats else {}
-    dropped = [r for r in c.decisions if r.get("event") == "peer_dropped"]
+    real, late = [], []
+    for r in c.decisions:
+        if r.get("event") != "peer_dropped":
+            continue
+        t = r.get("t")
+        m = re.search(r"silent ([0-9.]+) s", str(r.get("reason", "")))
+        peer = by_id.get(r.get("peer")) if by_id else None
+        if peer is None or not isinstance(t, (int, float)) or m is None:
+            real.append(r)
+            continue
+        silence = float(m.group(1))
+        t_peer = t if same_clock else to_reference(c, peer, t)
+        k = bisect.bisect_left(peer.tick_times, t_peer - silence + 0.05)
+        published = k < len(peer.tick_times) and peer.tick_times[k] <= t_peer + 1e-6
+        (late if published else real).append(r)
     return {
         "ticks": len(c.ticks),
         "in_view_fraction": {str(k): round(v / max(1, len(c.ticks)), 3) for k, v in sorted(seen.items())},
         "bus": last.get("peers", {}),
-        "dropped": [{"t": r.get("t"), "reason": r.get("reason")} for r in dropped],
+        "dropped": [{"t": r.get("t"), "peer": r.get("peer"), "reason": r.get("reason")} for r in real],
+        "late_deliveries": len(late),
     }
 
 
@@ -204,19 +283,30 @@ def saturation(c: CompanionLog) -> dict:
 def add_arguments(p) -> None:
     p.add_argument("log", nargs="+", help="demo output dir, or companion log dirs (inputs.jsonl, decisions.jsonl)")
     p.add_argument("--out", default=None, help="output directory (default: <first log>/analysis)")
-    p.add_argument("--sample-s", type=float, default=0.5)
-    p.add_argument("--no-plots", action="store_true")
+    from .argcheck import real
+    p.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=0.5,
+                   help="sample period of the rows built from companion logs, s (default 0.5)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
 def run(args) -> int:
     from sitl.record import plot, read_trajectory, summarize, write_summary, write_trajectory
     from .cli import print_table
 
+    from .argcheck import out_dir
+
+    def say(text: str) -> None:
+        if not getattr(args, "quiet", False):
+            print(f"analyze: {text}", file=sys.stderr, flush=True)
+
     dirs, truth = find_logs(args.log)
+    dirs.sort(key=_dir_key)
+    say(f"reading {len(dirs)} companion log(s){' and ' + str(truth) if truth else ''}")
     logs = [CompanionLog(d) for d in dirs]
+    logs.sort(key=lambda c: c.uav_id)
     params = logs[0].params
-    out = Path(args.out) if args.out else Path(args.log[0]) / "analysis"
-    out.mkdir(parents=True, exist_ok=True)
+    out = out_dir(args.out if args.out else Path(args.log[0]) / "analysis", "--out")
     if truth is not None:
         rows = read_trajectory(truth)
         source = f"truth ({truth})"
@@ -236,21 +326,31 @@ def run(args) -> int:
     write_summary(out / "summary.json", summary)
     report = {"source": source, "uavs": {}}
     flags = []
+    if not summary["run"]["ok"]:   # the table says NOT OK: so does the exit status
+        run_ = summary["run"]
+        flags.append("not converged" if run_.get("t_all_on_circle_s") is None else
+                     f"run not ok: {run_['bound_violations']} bound violation(s), "
+                     f"{run_['samples_below_safety_distance']} sample(s) under the safety distance")
+    by_id = {c.uav_id: c for c in logs}
+    same = shared_clock(logs)
     if summary["run"]["samples_below_safety_distance"]:
         flags.append(f"separation under {params.safety_distance_m:g} m in "
                      f"{summary['run']['samples_below_safety_distance']} samples (min "
                      f"{summary['run']['min_separation_m']} m at t={summary['run']['min_separation_t_s']} s)")
-    for c in logs:
+    for k, c in enumerate(logs, 1):
+        say(f"UAV {c.uav_id} ({k}/{len(logs)}): timeline, peers, setpoint lag")
         refused = [r for r in c.decisions if r.get("event") in ("refused", "command_refused", "engage_refused")]
         sat = saturation(c)
-        rep = {"timeline": timeline(c), "peers": peers_report(c), "setpoint_lag": setpoint_lag(c),
+        rep = {"timeline": timeline(c), "peers": peers_report(c, by_id, same), "setpoint_lag": setpoint_lag(c),
                "saturation": sat, "refused": [{"t": r.get("t"), "event": r["event"], "reason": r.get("reason")}
                                               for r in refused]}
         report["uavs"][str(c.uav_id)] = rep
         if refused:
             flags.append(f"UAV {c.uav_id}: {len(refused)} refused command(s), first: {refused[0].get('reason')}")
         if rep["peers"]["dropped"]:
-            flags.append(f"UAV {c.uav_id}: {len(rep['peers']['dropped'])} peer drop(s)")
+            d = rep["peers"]["dropped"]
+            flags.append(f"UAV {c.uav_id}: {len(d)} peer drop(s) (peers silent on the sim clock), first: "
+                         f"peer {d[0]['peer']} at t={d[0]['t']} s")
         if sat["bank_clamped_fraction"] > 0.01:
             flags.append(f"UAV {c.uav_id}: bank clamped in {100 * sat['bank_clamped_fraction']:.1f}% of ticks")
         if sat["speed_saturated_fraction"] > 0.05:
@@ -258,14 +358,18 @@ def run(args) -> int:
     report["flags"] = flags
     (out / "analysis.json").write_text(json.dumps(report, indent=2) + "\n")
     if not args.no_plots:
+        say("plots")
         plot(out, rows, params, summary, "analysis")
         _timeline_plot(out, logs)
     print_table(summary, out)
     for uid, rep in report["uavs"].items():
         lag = rep["setpoint_lag"]
+        view = rep["peers"]["in_view_fraction"]
+        view_s = ", ".join(f"{p} {100 * f:.0f}%" for p, f in sorted(view.items(), key=lambda kv: int(kv[0]))) or "none"
+        late = rep["peers"]["late_deliveries"]
         print(f"UAV {uid}: setpoint-to-bank lag {lag['lag_s'] if lag else '-'} s, "
-              f"bank error rms {lag['bank_error_rms_deg'] if lag else '-'} deg, "
-              f"peers in view {rep['peers']['in_view_fraction']}")
+              f"bank error rms {lag['bank_error_rms_deg'] if lag else '-'} deg; peers in view: {view_s}"
+              + (f"; {late} late peer deliveries (host behind the sim clock, not flagged)" if late else ""))
     if flags:
         print("FLAGS:\n  " + "\n  ".join(flags))
         print("Next: read the flagged UAVs' decisions.jsonl around those times; replay with 'orbit replay'.")

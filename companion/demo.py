@@ -292,18 +292,39 @@ def fly(swarm: Swarm, t_max_s: float, settle_s: float | None, progress=None, pol
 # ----------------------------------------------------------------------------- CLI
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    from .argcheck import real
     p.add_argument("scenario", nargs="?", default=None, help="scenario YAML (default: the bundled paper scenario)")
-    p.add_argument("--speedup", type=float, default=DEFAULT_SPEEDUP,
+    p.add_argument("--speedup", type=real(0, 100, lo_open=True, example=f"{DEFAULT_SPEEDUP:g}"), default=DEFAULT_SPEEDUP,
                    help=f"sim seconds per wall second (default {DEFAULT_SPEEDUP:g}: every companion keeps its "
                         "guidance rate on a 2-core machine with 10 UAVs)")
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
-    p.add_argument("--scale", type=float, default=None,
+    p.add_argument("--scale", type=real(0, 100, lo_open=True, example="2"), default=None,
                    help="geometric scale k (lengths and speeds x k); default: automatic (paper: 2)")
-    p.add_argument("--t-max-s", type=float, default=None, help="stop after this much sim time (default: the scenario's)")
-    p.add_argument("--settle-s", type=float, default=60.0, help="stop this long after all are ON_CIRCLE (default 60)")
+    p.add_argument("--t-max-s", type=real(0, 1e6, lo_open=True, example="4000"), default=None, help="stop after this much sim time (default: the scenario's)")
+    p.add_argument("--settle-s", type=real(0, 1e6, example="60"), default=60.0, help="stop this long after all are ON_CIRCLE (default 60)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     return p
+
+
+#: what one core carries in the demo: companions x speedup (10 UAVs at 8x on 2 cores keep their rate)
+DEMO_LOAD_PER_CORE = 40.0
+#: companion processes per core before memory and scheduling, not the law, limit the demo
+DEMO_UAVS_PER_CORE = 15
+
+
+def check_machine(n_uavs: int, speedup: float) -> None:
+    """Refuse a demo this machine can't fly at its guidance rate (one Python process per UAV)."""
+    import os
+    cores = os.cpu_count() or 1
+    if n_uavs > DEMO_UAVS_PER_CORE * cores:
+        raise ConfigError("uavs", f"{n_uavs} UAVs need {n_uavs} companion processes; this machine has {cores} cores "
+                          f"(at most {DEMO_UAVS_PER_CORE * cores} here)",
+                          "fly fewer UAVs in the demo, or use orbit simulate for large swarms")
+    if n_uavs * speedup > DEMO_LOAD_PER_CORE * cores:
+        ok = DEMO_LOAD_PER_CORE * cores / n_uavs
+        raise ConfigError("--speedup", f"{n_uavs} UAVs at {speedup:g}x is more than {cores} cores keep at the guidance "
+                          f"rate", f"use --speedup {max(0.5, math.floor(ok * 2) / 2):g} or less")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -323,12 +344,18 @@ def run(args: argparse.Namespace) -> int:
     if a.v_min_mps < 12.0 or a.v_max_mps > 25.0:
         raise ConfigError("airframe", f"[v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}] m/s (after scale {k:g}) "
                           "is outside the SITL airframe's 12..25 m/s", "use --scale so the speeds fit 12..25 m/s")
-    out = Path(args.out)
+    from .argcheck import out_dir
+    from .scenario import check_starts
+    warnings = check_starts(sc0)
+    check_machine(len(sc.uavs), args.speedup)
+    out = out_dir(args.out, "--out")
     t_max = args.t_max_s or sc.sim.t_max_s
     console = Console(stderr=True)
     console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on JSBSim, scale k={k:g} "
                   f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m), "
                   f"speedup {args.speedup:g}, out {out}/")
+    for w in warnings:
+        console.print(f"[yellow]warning[/]: {w}")
     last_print = [0.0]
 
     def progress(t, st, best):

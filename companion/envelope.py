@@ -76,8 +76,9 @@ def _load_params(path: str) -> LawParams:
 
 def add_arguments(p) -> None:
     p.add_argument("config", help="scenario or vehicle config YAML")
-    p.add_argument("--wind-mps", type=float, default=0.0, help="steady wind speed, m/s (default 0)")
-    p.add_argument("--roll-limit-deg", type=float, default=45.0,
+    from .argcheck import real
+    p.add_argument("--wind-mps", type=real(0, 60, example="5"), default=0.0, help="steady wind speed, m/s (default 0)")
+    p.add_argument("--roll-limit-deg", type=real(0, 90, lo_open=True, hi_open=True, example="45"), default=45.0,
                    help="the autopilot's ROLL_LIMIT_DEG (default 45, ArduPlane's default)")
 
 

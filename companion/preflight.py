@@ -322,9 +322,13 @@ def add_arguments(p) -> None:
     g.add_argument("--swarm", help="swarm YAML: check every vehicle it lists")
     g.add_argument("--config", help="one vehicle's config YAML (with --autopilot)")
     p.add_argument("--autopilot", help="MAVLink URI of that vehicle's autopilot (default: the config's)")
-    p.add_argument("--wind-mps", type=float, default=0.0, help="wind to check the envelope against (default 0)")
-    p.add_argument("--listen-s", type=float, default=5.0, help="seconds to listen to the peer bus (0: skip)")
-    p.add_argument("--timeout-s", type=float, default=8.0, help="seconds to read each autopilot")
+    from .argcheck import real
+    p.add_argument("--wind-mps", type=real(0, 60, example="5"), default=0.0,
+                   help="wind to check the envelope against, m/s (default 0)")
+    p.add_argument("--listen-s", type=real(0, 600, example="5"), default=5.0,
+                   help="seconds to listen to the peer bus (0: skip)")
+    p.add_argument("--timeout-s", type=real(0, 600, lo_open=True, example="8"), default=8.0,
+                   help="seconds to read each autopilot")
 
 
 def run(args) -> int:
@@ -336,7 +340,7 @@ def run(args) -> int:
             raise ConfigError("vehicles", "lists no vehicle", "list each vehicle as {id, autopilot}")
         configs = [load_vehicle_config(args.swarm, i) for i in ids]
     else:
-        cfg = load_vehicle_config(args.config)
+        cfg = load_vehicle_config(args.config, id_flag="--swarm")
         configs = [cfg]
         ids = list(cfg.peers.swarm_ids) or [cfg.vehicle_id]
     failed = False

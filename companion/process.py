@@ -522,8 +522,9 @@ class Companion:
 # ----------------------------------------------------------------------------- CLI
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    from .argcheck import integer, real
     p.add_argument("--config", required=True, help="vehicle YAML, or a swarm YAML with --id")
-    p.add_argument("--id", type=int, default=None, help="vehicle id (sysid) in a swarm file")
+    p.add_argument("--id", type=integer(1, 250, example="1"), default=None, help="vehicle id (sysid) in a swarm file")
     p.add_argument("--autopilot", default=None,
                    help="autopilot connection: udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyAMA0,921600 "
                         "(default: vehicle.autopilot of the config)")
@@ -531,7 +532,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--engage", action="store_true", help="ask the autopilot for GUIDED once ready")
     p.add_argument("--log-dir", default=None,
                    help="write decisions.jsonl, inputs.jsonl and autopilot.tlog here (default logs/uav<ID>)")
-    p.add_argument("--connect-timeout-s", type=float, default=60.0,
+    p.add_argument("--connect-timeout-s", type=real(0, 86400, lo_open=True, example="60"), default=60.0,
                    help="give up when no autopilot heartbeat arrives within this (wall s; default 60)")
     return p
 
@@ -543,7 +544,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--autopilot", "no autopilot connection given", "add --autopilot or vehicle.autopilot")
     from .link import parse_autopilot_uri
     parse_autopilot_uri(uri)
-    log_dir = args.log_dir if args.log_dir is not None else f"logs/uav{cfg.vehicle_id}"   # always log
+    from .argcheck import out_dir
+    log_dir = out_dir(args.log_dir if args.log_dir is not None else f"logs/uav{cfg.vehicle_id}", "--log-dir")  # always log
     comp = Companion(cfg, uri, args.peers, args.engage, log_dir, args.connect_timeout_s)
 
     def _stop(signum, frame):  # noqa: ARG001

@@ -24,10 +24,54 @@ def _f(v) -> float:
     return NAN if v is None else float(v)
 
 
-def params_from_log(d: dict) -> LawParams:
-    circle = dict(d["circle"])
-    circle["center_m"] = tuple(circle.get("center_m", (0.0, 0.0)))
-    return LawParams(Airframe(**d["airframe"]), Circle(**circle), Coordination(**d["coordination"]))
+def params_from_log(d: dict, where: str = "engage line") -> LawParams:
+    try:
+        circle = dict(d["circle"])
+        circle["center_m"] = tuple(circle.get("center_m", (0.0, 0.0)))
+        return LawParams(Airframe(**d["airframe"]), Circle(**circle), Coordination(**d["coordination"]))
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a hand-edited or foreign log: one line, not a traceback
+        raise ConfigError(where, f"has no valid law parameters ({type(exc).__name__}: {exc})",
+                          "give a log written by orbit companion") from None
+
+
+def read_jsonl(path: Path, required: bool = True) -> list[tuple[int, dict]]:
+    """``(line number, record)`` of a companion JSON-lines log. A file that is not UTF-8 text or
+    whose lines are not JSON objects is a :class:`ConfigError`; only a torn *last* line (a crash
+    while writing) is skipped."""
+    if not path.is_file():
+        if required:
+            raise ConfigError(str(path), "no such file", "give a companion log directory (orbit companion --log-dir)")
+        return []
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(str(path), "is not a companion log (not UTF-8 text)",
+                          "give the inputs.jsonl / decisions.jsonl orbit companion wrote") from None
+    lines = text.split("\n")
+    last = max((i for i, ln in enumerate(lines) if ln.strip()), default=-1)
+    out = []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            if i == last and out:
+                continue   # torn last line
+            raise ConfigError(str(path), f"line {i + 1} is not JSON",
+                              "give the inputs.jsonl / decisions.jsonl orbit companion wrote") from None
+        if not isinstance(rec, dict):
+            raise ConfigError(str(path), f"line {i + 1} is not a JSON object",
+                              "give the inputs.jsonl / decisions.jsonl orbit companion wrote")
+        out.append((i + 1, rec))
+    return out
+
+
+def bad_record(path: Path, n: int, exc: Exception) -> ConfigError:
+    return ConfigError(f"{path}: line {n}", f"is not a companion log record ({type(exc).__name__}: {exc})",
+                       "give the inputs.jsonl orbit companion wrote")
 
 
 @dataclass
@@ -58,19 +102,10 @@ def replay(path: Path, v_tol: float = 2e-3, w_tol: float = 2e-5) -> tuple[int, l
     ticks = 0
     engaged = 0
     diffs: list[Difference] = []
-    with open(path) as f:
-        for n, line in enumerate(f, 1):
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                if n > 1:   # a torn last line after a crash is expected; anything else is not
-                    continue
-                raise ConfigError(str(path), f"line {n} is not JSON", "give the companion's inputs.jsonl")
+    for n, rec in read_jsonl(path):
+        try:
             if "engage" in rec:
-                law = CoordinationLaw(int(rec["uav_id"]), params_from_log(rec["params"]))
+                law = CoordinationLaw(int(rec["uav_id"]), params_from_log(rec["params"], f"{path}: line {n}"))
                 engaged += 1
                 continue
             if law is None or "own" not in rec:
@@ -78,19 +113,26 @@ def replay(path: Path, v_tol: float = 2e-3, w_tol: float = 2e-5) -> tuple[int, l
             x, y, th, v = (_f(a) for a in rec["own"])
             peers = [PeerState(int(p[0]), _f(p[1]), _f(p[2]), _f(p[3]), Mode(int(p[4])), _f(p[5]), _f(p[6]), _f(p[7]))
                      for p in rec["peers"]]
-            c = law.update(OwnState(x, y, th, v), peers, float(rec["t"]))
-            ticks += 1
+            t = float(rec["t"])
             want = (int(rec["cmd"][0]), float(rec["cmd"][1]), float(rec["cmd"][2]))
-            got = (int(c.mode), c.v_mps, c.omega_radps)
-            if want[0] != got[0] or abs(want[1] - got[1]) > v_tol or abs(want[2] - got[2]) > w_tol \
-                    or not all(map(math.isfinite, got[1:])):
-                diffs.append(Difference(n, float(rec["t"]), want, got))
+            Mode(want[0])
+        except ConfigError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise bad_record(path, n, exc) from None
+        c = law.update(OwnState(x, y, th, v), peers, t)
+        ticks += 1
+        got = (int(c.mode), c.v_mps, c.omega_radps)
+        if want[0] != got[0] or abs(want[1] - got[1]) > v_tol or abs(want[2] - got[2]) > w_tol \
+                or not all(map(math.isfinite, got[1:])):
+            diffs.append(Difference(n, t, want, got))
     return ticks, diffs, engaged
 
 
 def add_arguments(p) -> None:
     p.add_argument("log", nargs="+", help="companion log directory (or inputs.jsonl); several allowed")
-    p.add_argument("--show", type=int, default=20, help="differences to print per log (default 20)")
+    from .argcheck import integer
+    p.add_argument("--show", type=integer(0, example="20"), default=20, help="differences to print per log (default 20)")
 
 
 def run(args) -> int:

@@ -235,14 +235,21 @@ class PeerRadio:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    from companion.argcheck import integer, real
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=14600, help="UDP port to bind (default 14600; 0 = any)")
-    parser.add_argument("--loss", type=float, default=0.0, help="probability a delivery is lost, 0..1")
-    parser.add_argument("--latency-ms", type=float, default=0.0, help="delay of every delivery, ms")
-    parser.add_argument("--range-m", type=float, default=None, help="drop deliveries between UAVs farther apart, m")
-    parser.add_argument("--seed", type=int, default=1, help="loss RNG seed (repeatable runs)")
-    parser.add_argument("--stats-interval-s", type=float, default=10.0, help="print counters this often (0 = never)")
-    parser.add_argument("--duration-s", type=float, default=None, help="stop after this long (default: until Ctrl-C)")
+    parser.add_argument("--port", type=integer(0, 65535, example="14600"), default=14600,
+                        help="UDP port to bind (default 14600; 0 = any)")
+    parser.add_argument("--loss", type=real(0, 1, example="0.1"), default=0.0,
+                        help="probability a delivery is lost, 0..1")
+    parser.add_argument("--latency-ms", type=real(0, 60000, example="50"), default=0.0,
+                        help="delay of every delivery, ms")
+    parser.add_argument("--range-m", type=real(0, None, lo_open=True, example="2000"), default=None,
+                        help="drop deliveries between UAVs farther apart, m")
+    parser.add_argument("--seed", type=integer(example="1"), default=1, help="loss RNG seed (repeatable runs)")
+    parser.add_argument("--stats-interval-s", type=real(0, 86400, example="10"), default=10.0,
+                        help="print counters this often (0 = never)")
+    parser.add_argument("--duration-s", type=real(0, None, lo_open=True, example="600"), default=None,
+                        help="stop after this long (default: until Ctrl-C)")
     return parser
 
 
@@ -250,8 +257,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         radio = PeerRadio(bind=(args.host, args.port), range_m=args.range_m, loss=args.loss,
                           latency_s=args.latency_ms / 1000.0, seed=args.seed)
-    except (ValueError, OSError) as exc:
-        print(f"peer-radio: {exc}", file=sys.stderr)
+    except OSError as exc:
+        print(f"orbit radio: error: --host/--port: cannot bind {args.host}:{args.port}: "
+              f"{exc.strerror or exc} (fix: a free port, on an address of this host)", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"orbit radio: error: {' '.join(str(exc).split())} (fix: see 'orbit radio --help')", file=sys.stderr)
         return 2
     host, port = radio.address
     print(f"peer-radio: relaying on {host}:{port} (companion transport URI: relay:{host}:{port}); "

@@ -40,27 +40,29 @@ def _param(text: str) -> tuple[int | None, str, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from companion.argcheck import integer, real
     parser.add_argument("scenario", nargs="?", default=None,
                         help="scenario YAML (default: the bundled paper scenario)")
-    parser.add_argument("--speedup", type=float, default=1.0,
+    parser.add_argument("--speedup", type=real(0, 1000, example="1"), default=1.0,
                         help="sim seconds per wall second (default 1; 0 = as fast as possible)")
-    parser.add_argument("--wind-mps", type=float, default=None, help="steady wind speed, m/s (overrides the scenario)")
-    parser.add_argument("--wind-from-deg", type=float, default=None,
+    parser.add_argument("--wind-mps", type=real(0, 60, example="5"), default=None, help="steady wind speed, m/s (overrides the scenario)")
+    parser.add_argument("--wind-from-deg", type=real(-360, 360, example="270"), default=None,
                         help="direction the wind blows FROM, degrees clockwise from North")
-    parser.add_argument("--turbulence", type=float, default=None, help="Dryden turbulence severity 0..7")
-    parser.add_argument("--seed", type=int, default=None, help="turbulence seed")
-    parser.add_argument("--base-port", type=int, default=5760,
+    parser.add_argument("--turbulence", type=real(0, 7, example="3"), default=None, help="Dryden turbulence severity 0..7")
+    parser.add_argument("--seed", type=integer(0, 2 ** 31 - 1, example="1"), default=None, help="turbulence seed")
+    parser.add_argument("--base-port", type=integer(1, 65535, example="5760"), default=5760,
                         help="UDP port of the first aircraft; aircraft i uses base+10*i (default 5760)")
-    parser.add_argument("--out", type=_host_port, action="append", default=[], metavar="HOST:PORT",
+    parser.add_argument("--push", "--out", dest="out", type=_host_port, action="append", default=[], metavar="HOST:PORT",
                         help="also push every aircraft's telemetry to HOST:PORT (repeatable)")
     parser.add_argument("--mode", default="LOITER", help="start mode (name or ArduPlane number; default LOITER)")
     parser.add_argument("--param", type=_param, action="append", default=[], metavar="[ID:]NAME=VALUE",
                         help="set a parameter at start for every aircraft, or for UAV ID (repeatable)")
     parser.add_argument("--out-dir", default=None, help="write DIR/truth.csv")
-    parser.add_argument("--sample-s", type=float, default=0.5, help="truth sample period, s of sim time")
-    parser.add_argument("--duration-s", type=float, default=None, help="stop after this much sim time")
-    parser.add_argument("--physics-hz", type=float, default=120.0, help="JSBSim rate (default 120)")
-    parser.add_argument("--processes", type=int, default=1,
+    parser.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=0.5, help="truth sample period, s of sim time")
+    parser.add_argument("--duration-s", type=real(0, 1e7, lo_open=True, example="600"), default=None, help="stop after this much sim time")
+    parser.add_argument("--physics-hz", type=real(50, 1000, example="120"), default=120.0,
+                        help="JSBSim rate, 50..1000 Hz (default 120; lower diverges)")
+    parser.add_argument("--processes", type=integer(1, 64, example="2"), default=1,
                         help="split the aircraft over P processes (contiguous blocks; ports unchanged; default 1)")
     parser.add_argument("--part", default=None, help=argparse.SUPPRESS)   # K/P: one child of --processes
 
@@ -76,8 +78,15 @@ def run(args: argparse.Namespace) -> int:
 
     from .server import SitlError, SitlServer, WindSpec
 
+    from companion.argcheck import out_dir
+    from companion.scenario import check_starts
+
     try:
         scenario = load_scenario(args.scenario)
+        for w in check_starts(scenario):
+            print(f"orbit sitl: warning: {w}", file=sys.stderr)
+        if args.out_dir is not None and args.part is None:
+            out_dir(args.out_dir, "--out-dir")
     except ConfigError as exc:
         return _err(str(exc))
     w = scenario.wind
@@ -174,7 +183,7 @@ def _run_parts(args: argparse.Namespace, n: int) -> int:
         if val is not None:
             child += [opt, str(val)]
     for host, port in args.out:
-        child += ["--out", f"{host}:{port}"]
+        child += ["--push", f"{host}:{port}"]
     for uid, name, value in args.param:
         child += ["--param", (f"{uid}:" if uid is not None else "") + f"{name}={value!r}"]
     procs = [subprocess.Popen(base + child + ["--part", f"{k}/{args.processes}"]) for k in range(args.processes)]
