@@ -302,8 +302,8 @@ def run(args) -> int:
 
     dirs, truth = find_logs(args.log)
     dirs.sort(key=_dir_key)
-    say(f"reading {len(dirs)} companion log(s){' and ' + str(truth) if truth else ''}")
     logs = [CompanionLog(d) for d in dirs]
+    say(f"read {len(dirs)} companion log(s){' and ' + str(truth) if truth else ''}")
     logs.sort(key=lambda c: c.uav_id)
     params = logs[0].params
     out = out_dir(args.out if args.out else Path(args.log[0]) / "analysis", "--out")
