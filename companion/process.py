@@ -547,6 +547,8 @@ def run(args: argparse.Namespace) -> int:
     from .argcheck import out_dir
     log_dir = out_dir(args.log_dir if args.log_dir is not None else f"logs/uav{cfg.vehicle_id}", "--log-dir")  # always log
     comp = Companion(cfg, uri, args.peers, args.engage, log_dir, args.connect_timeout_s)
+    from .status import attach
+    attach(comp)   # live status and events on stdout (companion/status.py)
 
     def _stop(signum, frame):  # noqa: ARG001
         comp.stop_requested = True
