@@ -356,23 +356,24 @@ def run(args: argparse.Namespace) -> int:
                   f"speedup {args.speedup:g}, out {out}/")
     for w in warnings:
         console.print(f"[yellow]warning[/]: {w}")
-    last_print = [0.0]
+    from .progress import Progress
+    prog = Progress("demo", t_max, disable=args.quiet, every_s=5.0)
 
     def progress(t, st, best):
-        if args.quiet or time.monotonic() - last_print[0] < 2.0:
-            return
-        last_print[0] = time.monotonic()
         counts = {}
-        for s in st.values():
-            counts[s or "-"] = counts.get(s or "-", 0) + 1
-        txt = "  ".join(f"{k_}:{n}" for k_, n in sorted(counts.items()))
-        console.print(f"t={t:7.1f} s  {txt}  min sep {best[0]:.1f} m (UAVs {best[1][0]},{best[1][1]})")
+        for s_ in st.values():
+            counts[s_ or "-"] = counts.get(s_ or "-", 0) + 1
+        short = {"INITIAL_LOITER": "IL", "CRUISE": "CR", "COLLISION_AVOIDANCE": "CA", "FINAL_APPROACH": "FA",
+                 "ON_CIRCLE": "ON"}
+        txt = " ".join(f"{short.get(k_, k_)}:{n}" for k_, n in sorted(counts.items()))
+        prog.update(t, f"{txt} sep {best[0]:.0f} m")
 
     interrupted = False
     swarm = Swarm(sc, out, speedup=args.speedup)
     try:
         swarm.start()
-        res = fly(swarm, t_max, args.settle_s, progress)
+        with prog:
+            res = fly(swarm, t_max, args.settle_s, progress)
     except KeyboardInterrupt:
         interrupted = True
         res = None

@@ -306,14 +306,16 @@ def listen_peers(cfg, expect: list[int], listen_s: float) -> Item:
 
 def print_items(title: str, items: list[Item]) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
-    t = Table(title=title, title_justify="left")
+    t = Table(title=escape(title), title_justify="left")
     for col in ("check", "result", "reason", "fix"):
         t.add_column(col, overflow="fold")
     colour = {PASS: "green", WARN: "yellow", FAIL: "red"}
     for it in items:
-        t.add_row(it.name, f"[{colour[it.status]}]{it.status}[/]", it.reason, it.fix)
+        # escape: a reason like "[v_min, v_max] = [15, 22]" is text, not rich markup
+        t.add_row(escape(it.name), f"[{colour[it.status]}]{it.status}[/]", escape(it.reason), escape(it.fix))
     Console(width=160).print(t)
 
 

@@ -1,6 +1,6 @@
 # Three JSBSim SITL aircraft (orbit sitl, --base-port 5760) on a small fast mission, all on one host.
 #   orbit radio --port 14600 &
-#   orbit sitl SCENARIO --base-port 5760 &
+#   orbit sitl configs/scenarios/sitl_fast3.yaml --base-port 5760 &
 #   orbit companion --config configs/swarms/sitl_fast3.yaml --id 1 --engage --log-dir out/uav1   (and 2, 3)
 # Shared: mission, airframe, coordination, peers, guidance. Per vehicle: id (= sysid) and autopilot URI.
 swarm: {name: sitl-fast3}

@@ -67,6 +67,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--part", default=None, help=argparse.SUPPRESS)   # K/P: one child of --processes
 
 
+def field_ready_params(scenario) -> dict[str, float]:
+    """What a field team sets before a sortie (tools/checklists/) and ``orbit preflight`` checks, so
+    the SITL's aircraft start prepared: link-loss failsafe to RTL, a circle fence around the circle,
+    every loiter and every start, and a ceiling above the mission altitude. The SITL's own defaults
+    stay ArduPlane's (no failsafe, no fence); ``--param`` overrides any of these."""
+    p = scenario.params
+    cx, cy = p.circle.center_m
+    far = max(math.hypot(u.x_m, u.y_m) for u in scenario.uavs)       # homes are near the origin or the starts
+    reach = math.hypot(cx, cy) + p.circle.radius_m + p.safety_distance_m + 4 * p.r_l_m
+    radius = min(10000.0, math.ceil((far + reach) / 50.0) * 50.0 + 100.0)
+    alt = max([scenario.mission_alt_m] + [u.alt_m for u in scenario.uavs if u.alt_m is not None])
+    return {"THR_FAILSAFE": 1, "FS_LONG_ACTN": 1, "FENCE_ENABLE": 1, "FENCE_TYPE": 7, "FENCE_ACTION": 1,
+            "FENCE_RADIUS": radius, "FENCE_ALT_MAX": min(1000.0, max(100.0, alt + 50.0))}
+
+
 def _err(text: str) -> int:
     print(f"orbit sitl: error: {text}", file=sys.stderr)
     return 2
@@ -113,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         k, n = (int(x) for x in args.part.split("/"))
         only = _block(len(scenario.uavs), k, n)
         truth_name = f"truth-part{k}.csv"
-    p_all: dict[str, float] = {}
+    p_all: dict[str, float] = field_ready_params(scenario)
     p_id: dict[int, dict[str, float]] = {}
     for uid, name, value in args.param:
         (p_all if uid is None else p_id.setdefault(uid, {}))[name] = value
