@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
-import numpy as np
 
 from companion.law import CoordinationLaw
 from companion.scenario import Scenario
@@ -70,7 +69,10 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     sample_every = max(1, int(round(sample / dt)))
     progress_every = max(1, int(round(10.0 / dt)))
     all_on_since = None
-    iu = np.triu_indices(n, 1) if n > 1 else None
+    if n > 40:
+        import numpy as np   # only big swarms need it (importing it costs 0.1 s of a 1 s run)
+        iu = np.triu_indices(n, 1)
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
     step = 0
     t = 0.0
     peers: list[PeerState] = []
@@ -84,7 +86,20 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                 res.transitions.append(Transition(t, ids[i], c.mode.name, c.reason))
             modes[i] = c.mode
         # --- separation of this step's positions
-        if n > 1:
+        if 1 < n <= 40:   # small swarms: plain loops beat numpy's per-call overhead (the paper's 10: 2.5x)
+            best, bi, bj = math.inf, 0, 1
+            for i, j in pairs:
+                dx, dy = xs[i] - xs[j], ys[i] - ys[j]
+                d2 = dx * dx + dy * dy
+                if d2 < best:
+                    best, bi, bj = d2, i, j
+            dmin = math.sqrt(best)
+            if dmin < res.min_sep_m:
+                res.min_sep_m, res.min_sep_t_s = dmin, t
+                res.min_sep_pair = (ids[bi], ids[bj])
+            if dmin < s_safe:
+                res.violation_steps += 1
+        elif n > 1:
             X = np.array(xs)
             Y = np.array(ys)
             d = np.hypot(X[:, None] - X[None, :], Y[:, None] - Y[None, :])[iu]
