@@ -28,6 +28,9 @@ class ConfigError(ValueError):
 
 # ----------------------------------------------------------------------------- helpers
 
+#: no configuration number is larger than this in SI units (metres, seconds, m/s, rad/s)
+MAX_MAGNITUDE = 1.0e9
+
 
 def _number(path: str, value: Any) -> float:
     if isinstance(value, str):
@@ -43,6 +46,8 @@ def _number(path: str, value: Any) -> float:
     out = float(value)
     if not math.isfinite(out):
         raise ConfigError(path, f"must be finite, got {value!r}", "write a finite number")
+    if abs(out) > MAX_MAGNITUDE:   # metres, seconds, m/s: nothing here is that large; 1e300 overflows the geometry
+        raise ConfigError(path, f"is too large: {value!r}", f"write a value within +-{MAX_MAGNITUDE:g} (SI units)")
     return out
 
 

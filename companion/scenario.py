@@ -123,8 +123,11 @@ def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
         sample_s=_positive("sim.sample_s", s.get("sample_s", SimSettings.sample_s)),
         settle_s=None if settle is None else _non_negative("sim.settle_s", settle),
     )
-    if sim.dt_s > 1.0:
-        raise ConfigError("sim.dt_s", f"must be <= 1 s for the thresholds to hold, got {sim.dt_s:g}", "use 0.05 to 0.5")
+    if not 1e-3 <= sim.dt_s <= 1.0:
+        raise ConfigError("sim.dt_s", f"must be in [0.001, 1] s (thresholds hold, runs end), got {sim.dt_s:g}",
+                          "use 0.05 to 0.5")
+    if sim.t_max_s > 1e6:
+        raise ConfigError("sim.t_max_s", f"must be <= 1e6 s (11 days), got {sim.t_max_s:g}", "use e.g. 4000")
 
     o = check_keys("origin", raw.get("origin"), {"lat_deg", "lon_deg", "alt_m"})
     origin = Origin(_number("origin.lat_deg", o.get("lat_deg", DEFAULT_ORIGIN[0])),

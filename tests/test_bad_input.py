@@ -61,6 +61,8 @@ FILES: dict[str, str | bytes] = {
     "x_text.yaml": _scenario(uavs__0__x_m="3e3"),
     "radius_huge.yaml": _scenario(circle={"center_m": [0.0, 0.0], "radius_m": 1e300}),
     "same_start.yaml": yaml.safe_dump(_same_start),
+    "r_uav_huge.yaml": _scenario(airframe=dict(yaml.safe_load(Path(SCENARIO).read_text())["airframe"], r_uav_m=1e300)),
+    "dt_tiny.yaml": _scenario(sim={"dt_s": 1e-12, "t_max_s": 4000.0}),
     "swarm_bad_uri.yaml": yaml.safe_dump(_swarm_bad_uri),
     "swarm_bad_peer.yaml": yaml.safe_dump(_swarm_bad_peer),
     "mission_huge.yaml": _swarm_text(mission=dict(_swarm["mission"], radius_m=1e300)),
@@ -92,6 +94,8 @@ CASES = [
     ("sim-x-as-text", ["simulate", "{d}/x_text.yaml"], "uavs[0].x_m"),
     ("sim-radius-huge", ["simulate", "{d}/radius_huge.yaml"], "circle.radius_m"),
     ("sim-assumption1", ["simulate", "{d}/same_start.yaml"], "Assumption-1"),
+    ("sim-r-uav-huge", ["simulate", "{d}/r_uav_huge.yaml"], "airframe.r_uav_m"),
+    ("sim-dt-tiny", ["simulate", "{d}/dt_tiny.yaml"], "sim.dt_s"),
     # ---- demo (all refused before the SITL or any companion starts)
     ("demo-t-max-neg", ["demo", "--t-max-s", "-5"], "--t-max-s"),
     ("demo-t-max-zero", ["demo", "--t-max-s", "0"], "--t-max-s"),
