@@ -37,7 +37,7 @@ class Progress:
                 TimeRemainingColumn
             self._rich = RichProgress(TextColumn(f"[bold]{self.label}[/] {{task.description}}"), BarColumn(),
                                       TextColumn(f"{{task.completed:>6.0f}}/{{task.total:.0f}} {self.unit}"),
-                                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                                      TimeElapsedColumn(), TextColumn("ETA <="), TimeRemainingColumn(),
                                       console=Console(stderr=True), transient=True)
             self._rich.__enter__()
             self._task = self._rich.add_task("", total=self.total)
@@ -61,7 +61,8 @@ class Progress:
         el = (time.monotonic() if now is None else now) - self._t0
         eta = el * (self.total - done) / done if done > 0 else None
         pct = 100.0 * done / self.total if self.total > 0 else 0.0
-        head = f"{self.label} {done:.0f}/{self.total:.0f} {self.unit} {pct:3.0f}% ETA {_fmt_s(eta)}"
+        # the total is a maximum (runs stop once settled), so the ETA is an upper bound
+        head = f"{self.label} {done:.0f}/{self.total:.0f} {self.unit} {pct:3.0f}% ETA <={_fmt_s(eta)}"
         out = f"{head}  {text}" if text else head
         return out[:79]
 
