@@ -227,9 +227,10 @@ def assumption1_conflicts(scenario: Scenario) -> list[tuple[int, int]]:
 
 
 def clearance_n_max(params: LawParams) -> int:
-    """The clearance rule's cap on N: every UAV joining needs an empty arc ``(c l_a + s)`` behind
-    its arrival point, so at most ``floor(2 pi R_o / (c l_a + s))`` fit on the circle. An upper
-    bound; ``tools/nmax.py`` measures the N the simulator actually brings on."""
+    """The clearance rule's estimate of N_max: a UAV joins only when an arc ``(c l_a + s)`` behind its
+    arrival point is empty, so about ``floor(2 pi R_o / (c l_a + s))`` fit. An estimate, not a
+    bound (UAVs close up on the circle: 20 of a ring of 25 joined where it says 17);
+    ``tools/nmax.py`` measures the N the simulator brings on."""
     return int(2.0 * math.pi / params.clearance_rad)
 
 
@@ -245,6 +246,7 @@ def check_starts(scenario: Scenario, field: str = "uavs") -> list[str]:
     warnings = []
     n, n_max = len(scenario.uavs), clearance_n_max(scenario.params)
     if n > n_max:
-        warnings.append(f"{n} UAVs is more than the clearance rule's N_max = {n_max} for this circle "
-                        f"(2 pi R_o / (c l_a + s)): the rest loiter at their Decision Points and never join")
+        warnings.append(f"{n} UAVs is more than the clearance rule's estimate N_max ~ {n_max} for this circle "
+                        f"(2 pi R_o / (c l_a + s)): those that find no gap keep loitering at their Decision "
+                        f"Points (tools/nmax.py measures the limit)")
     return warnings

@@ -104,7 +104,8 @@ CASES = [
     ("demo-scale-zero", ["demo", "--scale", "0"], "--scale"),
     ("demo-out-is-file", ["demo", "--out", "{d}/file"], "--out"),
     ("demo-assumption1", ["demo", "{d}/same_start.yaml"], "Assumption-1"),
-    ("demo-too-fast", ["demo", "--speedup", "90"], "--speedup"),
+    ("demo-too-fast", ["demo", "{d}/many.yaml", "--speedup", "100"], "--speedup"),
+    ("demo-too-many", ["demo", "{d}/toomany.yaml"], "uavs"),
     # ---- sitl
     ("sitl-physics-zero", ["sitl", "--physics-hz", "0"], "--physics-hz"),
     ("sitl-physics-nan", ["sitl", "--physics-hz", "nan"], "--physics-hz"),
@@ -179,7 +180,16 @@ CASES = [
 @pytest.fixture(scope="module")
 def files(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("bad")
-    for name, content in FILES.items():
+    files = dict(FILES)
+    # a swarm as large as the demo flies on this machine, and one more UAV (machine-independent cases)
+    from companion.demo import DEMO_UAVS_PER_CORE
+    from companion.scenario import dump_scenario_dict, load_scenario
+    from sitl.generate import ring_starts
+    params = load_scenario(SCENARIO).params
+    n = DEMO_UAVS_PER_CORE * (os.cpu_count() or 1)
+    for name, k in (("many.yaml", n), ("toomany.yaml", n + 1)):
+        files[name] = yaml.safe_dump(dump_scenario_dict(name[:-5], params, ring_starts(k, params)))
+    for name, content in files.items():
         p = d / name
         p.parent.mkdir(parents=True, exist_ok=True)
         (p.write_bytes if isinstance(content, bytes) else p.write_text)(content)
