@@ -365,7 +365,7 @@ def run(args: argparse.Namespace) -> int:
     check_machine(len(sc.uavs), args.speedup)
     out = out_dir(args.out, "--out")
     t_max = args.t_max_s or sc.sim.t_max_s
-    console = Console(stderr=True)
+    console = Console(stderr=True, soft_wrap=True)   # no wrap at 80 columns when piped
     console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on JSBSim, scale k={k:g} "
                   f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m at "
                   f"{sc.params.coordination.nominal_turn_fraction:g} omega_max), "

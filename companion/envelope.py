@@ -99,7 +99,7 @@ def run(args) -> int:
         t.add_column(col)
     for name, value, need, ok in e["checks"]:
         t.add_row(name, f"{value:.3f}", need, "[green]ok[/]" if ok else "[red]NO[/]")
-    c = Console()
+    c = Console(soft_wrap=True)   # long lines stay one line when piped
     c.print(t)
     c.print(f"maximum wind: {e['max_wind_mps']:.2f} m/s  (loiter sizing {e['max_wind_loiter_mps']:.2f}, "
             f"speed bounds {e['max_wind_speed_mps']:.2f}, roll limit {e['max_wind_bank_mps']:.2f}, "
