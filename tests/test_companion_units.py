@@ -88,7 +88,7 @@ def test_that_a_swarm_file_gives_each_vehicle_its_config():
     (lambda d: d["guidance"].update(max_bank_deg=10), "guidance.max_bank_deg"),
     (lambda d: d["peers"].update(uri="tcp:nowhere"), "peers.uri"),
     (lambda d: d["peers"].update(signing_key_hex="abc"), "peers.signing_key_hex"),
-    (lambda d: d["vehicles"][0].update(autopilot="bogus"), "vehicle.autopilot"),
+    (lambda d: d["vehicles"][0].update(autopilot="bogus"), "vehicles[0].autopilot"),   # which vehicle
     (lambda d: d.update(extra=1), "extra"),
 ])
 def test_that_bad_configs_are_refused_naming_the_field(mutate, field):

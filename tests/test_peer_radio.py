@@ -248,6 +248,8 @@ def test_that_the_cli_runs_for_a_set_duration_and_exits_zero(capsys):
 
 
 def test_that_the_cli_reports_bad_settings_with_exit_code_2(capsys):
-    args = peer_radio.add_arguments(argparse.ArgumentParser()).parse_args(["--port", "0", "--loss", "2"])
-    assert peer_radio.run(args) == 2
-    assert "loss" in capsys.readouterr().err
+    # refused while parsing (argparse: exit 2, the flag named), before anything binds
+    with pytest.raises(SystemExit) as e:
+        peer_radio.add_arguments(argparse.ArgumentParser()).parse_args(["--port", "0", "--loss", "2"])
+    assert e.value.code == 2
+    assert "--loss" in capsys.readouterr().err

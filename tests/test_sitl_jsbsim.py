@@ -405,8 +405,9 @@ def test_that_cli_bad_input_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "airframe" in err and err.count("\n") == 1
     assert cli.run(parser.parse_args(["--param", "NOPE=1"])) == 2
-    assert cli.run(parser.parse_args(["--turbulence", "9"])) == 2
-    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:    # refused while parsing: exit 2, the flag named
+        parser.parse_args(["--turbulence", "9"])
+    assert e.value.code == 2 and "--turbulence" in capsys.readouterr().err
     base = _free_base(3)
     blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     blocker.bind(("127.0.0.1", base + 10))
