@@ -117,17 +117,23 @@ class Swarm:
     def __init__(self, scenario: Scenario, out_dir: str | Path, speedup: float = DEFAULT_SPEEDUP,
                  companion_ids: list[int] | None = None, engage: bool = True, guidance: dict | None = None,
                  sitl_kwargs: dict | None = None, radio_args: list[str] | None = None,
-                 autopilot_uri_of=None, sample_s: float = 0.5):
-        from sitl.jsbsim.server import SitlServer
+                 autopilot_uri_of=None, sample_s: float = 0.5, backend=None):
         self.scenario = scenario
         self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         n = len(scenario.uavs)
-        self.base_port = free_port_block(n)
         self.radio_port = free_udp_port()
-        self.sitl = SitlServer(scenario, speedup=speedup, base_port=self.base_port, out_dir=self.out,
-                               sample_s=sample_s, **(sitl_kwargs or {}))
-        uris = {u.id: f"udpout:127.0.0.1:{self.base_port + 10 * i}" for i, u in enumerate(scenario.uavs)}
+        if backend is not None:
+            # another SITL (sitl.ardupilot.swarm.ArduPlaneSwarm): same monitoring API, its own links
+            self.base_port = None
+            self.sitl = backend(scenario, self.out, speedup, sample_s)
+            uris = dict(self.sitl.autopilot_uris)
+        else:
+            from sitl.jsbsim.server import SitlServer
+            self.base_port = free_port_block(n)
+            self.sitl = SitlServer(scenario, speedup=speedup, base_port=self.base_port, out_dir=self.out,
+                                   sample_s=sample_s, **(sitl_kwargs or {}))
+            uris = {u.id: f"udpout:127.0.0.1:{self.base_port + 10 * i}" for i, u in enumerate(scenario.uavs)}
         if autopilot_uri_of:
             uris.update({k: v for k, v in autopilot_uri_of(self).items()})
         self.autopilot_uris = uris
@@ -303,6 +309,11 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--settle-s", type=float, default=60.0, help="stop this long after all are ON_CIRCLE (default 60)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--autopilot", choices=("imitation", "arduplane"), default="imitation",
+                   help="imitation: the JSBSim stand-in (default); arduplane: real ArduPlane SITL (sitl/ardupilot)")
+    p.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
+    p.add_argument("--fdm", choices=("jsbsim", "plane"), default="jsbsim",
+                   help="with --autopilot arduplane: our JSBSim airframe (default) or ArduPilot's builtin plane")
     return p
 
 
@@ -341,8 +352,13 @@ def run(args: argparse.Namespace) -> int:
         txt = "  ".join(f"{k_}:{n}" for k_, n in sorted(counts.items()))
         console.print(f"t={t:7.1f} s  {txt}  min sep {best[0]:.1f} m (UAVs {best[1][0]},{best[1][1]})")
 
+    backend = None
+    if getattr(args, "autopilot", "imitation") == "arduplane":
+        from sitl.ardupilot.swarm import backend_factory
+        backend = backend_factory(args.arduplane, args.fdm)   # ConfigError for a missing/bad binary
+        console.print(f"on real ArduPlane SITL, physics {args.fdm}: takeoff first, t = 0 at the handover")
     interrupted = False
-    swarm = Swarm(sc, out, speedup=args.speedup)
+    swarm = Swarm(sc, out, speedup=args.speedup, backend=backend)
     try:
         swarm.start()
         res = fly(swarm, t_max, args.settle_s, progress)
@@ -368,7 +384,7 @@ def run(args: argparse.Namespace) -> int:
     summary["run"]["truth_samples_course_rate_over_1p1_omega_max"] = sum(
         1 for r in rows if r[7] and abs(r[6]) > 1.1 * w_max)
     summary["run"]["scenario"] = sc.name
-    summary["run"]["source"] = "jsbsim+companions"
+    summary["run"]["source"] = "jsbsim+companions" if backend is None else f"arduplane-{args.fdm}+companions"
     summary["run"]["scale_k"] = k
     summary["run"]["speedup_requested"] = args.speedup
     summary["run"]["speedup_achieved"] = round(rtf, 2)
