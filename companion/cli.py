@@ -104,7 +104,7 @@ def _optional_subcommands(sub) -> None:
     import importlib
 
     for name, module, help_text in (
-        ("sitl", "sitl.jsbsim.cli", "start JSBSim aircraft that speak MAVLink like ArduPlane"),
+        ("sitl", "sitl.ardupilot.cli", "start SITL aircraft: JSBSim speaking MAVLink like ArduPlane, or real ArduPlane"),
         ("radio", "sitl.peer_radio", "run the loopback peer-radio relay (range, loss, latency)"),
         ("companion", "companion.process", "run one UAV's companion against its autopilot"),
         ("demo", "companion.demo", "fly a scenario end to end: JSBSim + one companion per UAV + relay"),

@@ -334,6 +334,10 @@ def run(args: argparse.Namespace) -> int:
     if a.v_min_mps < 12.0 or a.v_max_mps > 25.0:
         raise ConfigError("airframe", f"[v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}] m/s (after scale {k:g}) "
                           "is outside the SITL airframe's 12..25 m/s", "use --scale so the speeds fit 12..25 m/s")
+    backend = None
+    if getattr(args, "autopilot", "imitation") == "arduplane":
+        from sitl.ardupilot.swarm import backend_factory
+        backend = backend_factory(args.arduplane, args.fdm)   # ConfigError for a missing/bad binary
     out = Path(args.out)
     t_max = args.t_max_s or sc.sim.t_max_s
     console = Console(stderr=True)
@@ -352,10 +356,7 @@ def run(args: argparse.Namespace) -> int:
         txt = "  ".join(f"{k_}:{n}" for k_, n in sorted(counts.items()))
         console.print(f"t={t:7.1f} s  {txt}  min sep {best[0]:.1f} m (UAVs {best[1][0]},{best[1][1]})")
 
-    backend = None
-    if getattr(args, "autopilot", "imitation") == "arduplane":
-        from sitl.ardupilot.swarm import backend_factory
-        backend = backend_factory(args.arduplane, args.fdm)   # ConfigError for a missing/bad binary
+    if backend is not None:
         console.print(f"on real ArduPlane SITL, physics {args.fdm}: takeoff first, t = 0 at the handover")
     interrupted = False
     swarm = Swarm(sc, out, speedup=args.speedup, backend=backend)
@@ -365,6 +366,11 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         interrupted = True
         res = None
+    except RuntimeError as exc:    # the ArduPlane harness could not bring the swarm up
+        if backend is None:
+            raise
+        sys.stderr.write(f"orbit demo: error: {exc}\n")
+        return EXIT_FAIL
     finally:
         rtf = swarm.sitl.achieved_speedup
         swarm.stop()

@@ -196,7 +196,7 @@ class ArduPlaneSwarm:
             defaults = [shared if shared is not None else PLANE_PARM, PLANE_PARM]
             defaults = list(dict.fromkeys(defaults))
             model = "plane"
-            ap_speedup = self.speedup
+            ap_speedup = self.speedup if self.speedup > 0 else 100.0
         specs = []
         for i, u in enumerate(sc.uavs):
             specs.append(InstanceSpec(u.id, self.block.base + i, u.id, self._home(u),

@@ -1,0 +1,225 @@
+"""The companion against the real ArduPlane SITL binary (sitl/ardupilot): takeoff, engagement, the
+swarm onto the circle, a pilot's mode change, a killed and a stalled companion, and bad binaries.
+
+Needs ``ORBIT_ARDUPLANE`` (the ``arduplane`` SITL binary); without it every flight test is skipped
+with the reason. The bad-binary tests always run.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import stat
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from companion.cli import main as orbit_main
+from companion.demo import Swarm
+from companion.scenario import parse_scenario
+
+BIN = os.environ.get("ORBIT_ARDUPLANE")
+needs_arduplane = pytest.mark.skipif(not BIN or not Path(BIN).is_file(),
+                                     reason="ORBIT_ARDUPLANE is unset or not a file (an ArduPlane SITL binary: "
+                                            "./waf configure --board sitl && ./waf plane)")
+SPEEDUP = 10.0
+AIRFRAME = {"v_c_mps": 20.0, "v_min_mps": 16.0, "v_max_mps": 24.0, "omega_max_radps": 0.1, "r_uav_m": 3.0}
+
+
+def scenario(uavs, t_max_s=500.0, name="ap"):
+    return parse_scenario({"name": name, "circle": {"center_m": [0.0, 0.0], "radius_m": 600.0},
+                           "airframe": AIRFRAME, "coordination": {"clearance_c": 2.0, "safety_distance_m": 20.0},
+                           "sim": {"t_max_s": t_max_s}, "mission": {"alt_m": 100.0}, "uavs": uavs}, name)
+
+
+ONE = [{"id": 1, "x_m": 1300.0, "y_m": 300.0, "theta_deg": 90.0}]
+
+
+def swarm_of(sc, out, fdm="jsbsim", speedup=SPEEDUP):
+    from sitl.ardupilot.swarm import backend_factory
+    return Swarm(sc, out, speedup=speedup, backend=backend_factory(BIN, fdm))
+
+
+def fly_until(swarm, pred, t_max_s, poll_s=0.1):
+    """Until ``pred()`` or sim time ``t_max_s``; fails on a dead companion, autopilot or physics."""
+    sitl = swarm.sitl
+    while sitl.t_s < t_max_s:
+        assert sitl.error is None, f"harness: {sitl.error}"
+        if pred():
+            return True
+        time.sleep(poll_s)
+    return pred()
+
+
+def engaged(swarm, uid):
+    v = swarm.sitl.vehicle(uid)
+    return v.mode == 15 and v.companion_state != ""
+
+
+def decisions(swarm, uid):
+    p = swarm.log_dir(uid) / "decisions.jsonl"
+    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()] if p.exists() else []
+
+
+def sent_attitude_targets_ms(swarm, uid):
+    """time_boot_ms of every SET_ATTITUDE_TARGET the companion sent (its tlog)."""
+    from pymavlink import mavutil
+    tl = swarm.log_dir(uid) / "autopilot.tlog"
+    m = mavutil.mavlink_connection(str(tl), dialect="ardupilotmega")
+    out = []
+    while True:
+        msg = m.recv_match(type="SET_ATTITUDE_TARGET")
+        if msg is None:
+            return out
+        if msg.get_srcComponent() == 191:
+            out.append(msg.time_boot_ms)
+
+
+# ----------------------------------------------------------------------------- bad binaries (always)
+
+def _orbit(argv, capsys):
+    try:
+        code = orbit_main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cmd", ["demo", "sitl"])
+def test_missing_nonexecutable_or_wrong_binary_is_one_line_exit_2(tmp_path, capsys, cmd):
+    sc = tmp_path / "s.yaml"
+    sc.write_text(yaml.safe_dump({"name": "x", "circle": {"center_m": [0, 0], "radius_m": 600.0}, "airframe": AIRFRAME,
+                                  "uavs": ONE}))
+    plain = tmp_path / "plain"
+    plain.write_text("not a program\n")
+    quits = tmp_path / "quits"
+    quits.write_text("#!/bin/sh\nexit 0\n")
+    quits.chmod(quits.stat().st_mode | stat.S_IXUSR)
+    for path, words in ((tmp_path / "nope", "no such file"), (plain, "not an executable"),
+                        (quits, "not an ArduPilot SITL binary")):
+        code, err = _orbit([cmd, str(sc), "--autopilot", "arduplane", "--arduplane", str(path),
+                            *(["--out", str(tmp_path / "o")] if cmd == "demo" else [])], capsys)
+        assert code == 2, err
+        lines = [x for x in err.splitlines() if x.strip()]
+        assert len(lines) == 1 and "--arduplane" in lines[0] and words in lines[0], err
+    assert not (tmp_path / "o" / "truth.csv").exists()          # nothing flown
+
+
+def test_unset_env_var_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("ORBIT_ARDUPLANE", raising=False)
+    code, err = _orbit(["demo", "--autopilot", "arduplane", "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "ORBIT_ARDUPLANE" in err and len(err.strip().splitlines()) == 1, err
+
+
+# ----------------------------------------------------------------------------- flights
+
+@needs_arduplane
+@pytest.mark.parametrize("fdm", ["jsbsim", "plane"])
+def test_single_aircraft_takeoff_engage_on_circle(tmp_path, fdm):
+    sc = scenario(ONE)
+    with swarm_of(sc, tmp_path / "out", fdm) as s:
+        v = s.sitl.vehicle(1)
+        # the harness's handover: armed, loitering at the mission altitude near the start pose
+        assert v.armed and v.truth.alt_rel_m == pytest.approx(100.0, abs=15.0)
+        assert math.hypot(v.truth.e_m - 1300.0, v.truth.n_m - 300.0) < 1000.0
+        assert fly_until(s, lambda: s.states()[1] == "ON_CIRCLE", 400.0), s.states()
+        assert v.mode == 15
+        # on the circle: within a loiter radius of R_o
+        assert fly_until(s, lambda: False, s.sitl.t_s + 20.0) is False
+        r = math.hypot(v.truth.x_m, v.truth.y_m)
+        assert abs(r - 600.0) < 100.0, r
+    ev = [d["event"] for d in decisions(s, 1)]
+    assert "engaged" in ev and "refused" not in ev
+
+
+@needs_arduplane
+def test_three_aircraft_with_relay_all_on_circle_no_separation_violation(tmp_path):
+    uavs = [{"id": 1, "x_m": 1300.0, "y_m": 300.0, "theta_deg": 90.0},
+            {"id": 2, "x_m": -700.0, "y_m": -1100.0, "theta_deg": 180.0},
+            {"id": 3, "x_m": -900.0, "y_m": 1000.0, "theta_deg": 0.0}]
+    sc = scenario(uavs, name="ap3")
+    best = math.inf
+    with swarm_of(sc, tmp_path / "out") as s:
+        def all_on():
+            nonlocal best
+            best = min(best, s.min_separation()[0])
+            return all(st == "ON_CIRCLE" for st in s.states().values())
+        ok = fly_until(s, all_on, 700.0)
+        assert ok, s.states()
+        assert fly_until(s, lambda: all_on() and False, s.sitl.t_s + 30.0) is False
+    assert best >= sc.params.safety_distance_m, best
+    rows = (tmp_path / "out" / "truth.csv").read_text().splitlines()
+    assert len(rows) > 100
+
+
+@needs_arduplane
+def test_pilot_selects_loiter_from_a_second_link_companion_disengages(tmp_path):
+    with swarm_of(scenario(ONE), tmp_path / "out") as s:
+        assert fly_until(s, lambda: engaged(s, 1), 120.0)
+        fly_until(s, lambda: False, s.sitl.t_s + 15.0)
+        v = s.sitl.vehicle(1)
+        t_change_ms = v.gpi.time_boot_ms
+        assert s.sitl.set_mode(1, 12)         # LOITER, from the harness's own link (SERIAL0)
+        fly_until(s, lambda: False, s.sitl.t_s + 30.0)
+        assert v.mode == 12                    # the companion never took it back
+        assert s.procs[1].poll() is None       # and is still running, standing by
+    ev = [d["event"] for d in decisions(s, 1)]
+    assert "disengaged" in ev
+    last = max(sent_attitude_targets_ms(s, 1))
+    assert last <= t_change_ms + 1500, (last, t_change_ms)   # nothing commanded after the change (+ detection)
+
+
+@needs_arduplane
+def test_killed_companion_aircraft_stays_guided_on_its_own_loiter(tmp_path):
+    with swarm_of(scenario(ONE), tmp_path / "out") as s:
+        assert fly_until(s, lambda: engaged(s, 1), 120.0)
+        fly_until(s, lambda: False, s.sitl.t_s + 20.0)
+        v = s.sitl.vehicle(1)
+        e0, n0 = v.truth.e_m, v.truth.n_m
+        os.kill(s.procs[1].pid, signal.SIGKILL)
+        s.procs[1].wait(5)
+        far = 0.0
+        t_end = s.sitl.t_s + 90.0
+        while s.sitl.t_s < t_end:
+            assert s.sitl.error is None
+            far = max(far, math.hypot(v.truth.e_m - e0, v.truth.n_m - n0))
+            assert v.truth.alt_rel_m > 50.0, v.truth     # no crash
+            time.sleep(0.1)
+        assert v.mode == 15                  # still GUIDED, on ArduPlane's own loiter
+        r_l = s.scenario.params.r_l_m
+        assert far < 4 * r_l + 100.0, far    # circling near where the companion left it
+
+
+@needs_arduplane
+def test_stalled_companion_sigstop_6s_then_sigcont_recorded(tmp_path):
+    """Records what happens (mode, alt, the companion's decisions) without asserting the companion's
+    policy after a stall, which is being changed; asserts only that the aircraft stays flying."""
+    with swarm_of(scenario(ONE), tmp_path / "out") as s:
+        assert fly_until(s, lambda: engaged(s, 1), 120.0)
+        fly_until(s, lambda: False, s.sitl.t_s + 15.0)
+        v = s.sitl.vehicle(1)
+        t0 = s.sitl.t_s
+        p = s.procs[1]
+        os.kill(p.pid, signal.SIGSTOP)
+        try:
+            lo = math.inf
+            end = time.monotonic() + 6.0
+            while time.monotonic() < end:
+                lo = min(lo, v.truth.alt_rel_m)
+                time.sleep(0.1)
+            mode_stalled = v.mode
+        finally:
+            os.kill(p.pid, signal.SIGCONT)
+        t1 = s.sitl.t_s
+        fly_until(s, lambda: False, t1 + 30.0)
+        record = {"stall_sim_s": round(t1 - t0, 1), "mode_during": mode_stalled, "mode_after": v.mode,
+                  "state_after": v.companion_state, "min_alt_during_m": round(lo, 1),
+                  "companion_alive": p.poll() is None,
+                  "decisions_after": [d["event"] for d in decisions(s, 1) if (d.get("t") or 0) >= 0][-6:]}
+        (tmp_path / "stall.json").write_text(json.dumps(record))
+        sys.stderr.write(f"stalled companion: {record}\n")
+        assert lo > 50.0 and v.truth.alt_rel_m > 50.0          # ArduPlane kept flying it
