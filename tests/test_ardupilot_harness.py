@@ -219,7 +219,7 @@ def test_stalled_companion_sigstop_6s_then_sigcont_recorded(tmp_path):
         record = {"stall_sim_s": round(t1 - t0, 1), "mode_during": mode_stalled, "mode_after": v.mode,
                   "state_after": v.companion_state, "min_alt_during_m": round(lo, 1),
                   "companion_alive": p.poll() is None,
-                  "decisions_after": [d["event"] for d in decisions(s, 1) if (d.get("t") or 0) >= 0][-6:]}
+                  "events": [(d.get("t"), d["event"]) for d in decisions(s, 1) if d["event"] != "command_ack"][-8:]}
         (tmp_path / "stall.json").write_text(json.dumps(record))
         sys.stderr.write(f"stalled companion: {record}\n")
         assert lo > 50.0 and v.truth.alt_rel_m > 50.0          # ArduPlane kept flying it

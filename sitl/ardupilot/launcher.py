@@ -31,8 +31,8 @@ from companion.params import ConfigError
 
 ENV_VAR = "ORBIT_ARDUPLANE"
 #: instance numbers we choose from: ports 5760+10N (TCP) stay below 9002 (the JSON port of N=0)
-#: and 9002+10N (UDP) below 12000
-INSTANCE_MIN, INSTANCE_MAX = 30, 300
+#: and 9002+10N (UDP) below 11500; arduplane keeps N in 8 bits (-I 258 runs as 2)
+INSTANCE_MIN, INSTANCE_MAX = 30, 250
 
 _live: set["ArduPlaneProcess"] = set()
 
