@@ -151,11 +151,13 @@ class Swarm:
         return self.out / f"uav{uav_id}"
 
     def start(self) -> "Swarm":
+        from sitl.ardupilot.launcher import die_with_parent
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         rlog = open(self.out / "radio.log", "w")
         self._logs.append(rlog)
         self.radio = subprocess.Popen([sys.executable, "-m", "sitl.peer_radio", "--port", str(self.radio_port),
-                                       *self.radio_args], stdout=rlog, stderr=subprocess.STDOUT, env=env)
+                                       *self.radio_args], stdout=rlog, stderr=subprocess.STDOUT, env=env,
+                                      preexec_fn=die_with_parent)
         self.sitl.build()                 # binds every endpoint: the companions' first packets queue there
         for uid in self.companion_ids:
             self.start_companion(uid)
@@ -181,7 +183,8 @@ class Swarm:
         cmd = [sys.executable, "-m", "companion.process", "--config", str(self.swarm_file), "--id", str(uid),
                "--autopilot", self.autopilot_uris[uid], "--log-dir", str(d), *(["--engage"] if self.engage else []),
                *(extra or [])]
-        p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        from sitl.ardupilot.launcher import die_with_parent    # no orphan companion if the demo is killed
+        p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, preexec_fn=die_with_parent)
         self.procs[uid] = p
         return p
 

@@ -223,3 +223,48 @@ def test_stalled_companion_sigstop_6s_then_sigcont_recorded(tmp_path):
         (tmp_path / "stall.json").write_text(json.dumps(record))
         sys.stderr.write(f"stalled companion: {record}\n")
         assert lo > 50.0 and v.truth.alt_rel_m > 50.0          # ArduPlane kept flying it
+
+
+def _procs_of(root: Path) -> list[int]:
+    """Processes whose working folder, command line or stdout is under ``root``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            cwd = os.readlink(d / "cwd")
+            cmd = (d / "cmdline").read_bytes().decode(errors="replace")
+            stdout = os.readlink(d / "fd" / "1")      # the relay: only its log is ours
+        except OSError:
+            continue
+        if cwd.startswith(str(root)) or str(root) in cmd or stdout.startswith(str(root)):
+            out.append(int(d.name))
+    return out
+
+
+@needs_arduplane
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_interrupted_or_killed_demo_leaves_no_process(tmp_path, sig):
+    import subprocess
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({"name": "x", "circle": {"center_m": [0, 0], "radius_m": 600.0},
+                                                      "airframe": AIRFRAME, "uavs": ONE}))
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "companion.cli", "demo", str(tmp_path / "s.yaml"), "--autopilot",
+                          "arduplane", "--arduplane", BIN, "--out", str(out), "--quiet", "--no-plots"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        end = time.monotonic() + 120
+        while not (out / "uav1" / "decisions.jsonl").exists() and time.monotonic() < end and p.poll() is None:
+            time.sleep(0.2)
+        assert p.poll() is None and _procs_of(tmp_path), "the demo did not get airborne"
+        p.send_signal(sig)
+        p.wait(30)
+        end = time.monotonic() + 15
+        while _procs_of(tmp_path) and time.monotonic() < end:
+            time.sleep(0.2)
+        assert _procs_of(tmp_path) == []          # arduplane, physics, companion, relay: all gone
+    finally:
+        if p.poll() is None:
+            p.kill()
+        for pid in _procs_of(tmp_path):
+            os.kill(pid, signal.SIGKILL)

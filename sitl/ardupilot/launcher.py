@@ -37,12 +37,16 @@ INSTANCE_MIN, INSTANCE_MAX = 30, 250
 _live: set["ArduPlaneProcess"] = set()
 
 
-def _set_pdeathsig() -> None:  # runs in the child between fork and exec
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
+try:   # loaded here, in the parent: nothing is loaded between fork and exec (threads may hold locks)
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl
+except (OSError, AttributeError):
+    _prctl = None
+
+
+def die_with_parent() -> None:
+    """``preexec_fn``: the kernel SIGKILLs the child when the parent (thread) that started it dies."""
+    if _prctl is not None:
+        _prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
 
 
 def resolve_binary(path: str | None, field: str = "--arduplane") -> Path:
@@ -73,7 +77,7 @@ def check_binary(p: Path, field: str) -> None:
         return
     try:
         r = subprocess.run([str(p), "--help"], capture_output=True, timeout=10, stdin=subprocess.DEVNULL,
-                           preexec_fn=_set_pdeathsig)
+                           preexec_fn=die_with_parent)
         out = (r.stdout + r.stderr).decode("utf-8", "replace")
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise ConfigError(field, f"{p}: cannot run it ({exc.__class__.__name__}: {exc})",
@@ -201,7 +205,7 @@ class ArduPlaneProcess:
         s.workdir.mkdir(parents=True)
         self._log = open(s.workdir / "arduplane.log", "wb")
         self.proc = subprocess.Popen(self.command(), cwd=s.workdir, stdout=self._log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, preexec_fn=_set_pdeathsig)
+                                     stdin=subprocess.DEVNULL, preexec_fn=die_with_parent)
         _live.add(self)
         return self
 

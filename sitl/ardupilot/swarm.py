@@ -235,10 +235,10 @@ class ArduPlaneSwarm:
         spec_file = self.out_dir / "physics.json"
         spec_file.write_text(json.dumps(cfg, indent=1))
         self._phys_log = open(self.out_dir / "physics.log", "w")
-        from .launcher import _set_pdeathsig
+        from .launcher import die_with_parent
         self.physics = subprocess.Popen([sys.executable, "-m", "sitl.ardupilot.physics", str(spec_file)],
                                         stdout=self._phys_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                        preexec_fn=_set_pdeathsig, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                                        preexec_fn=die_with_parent, env=dict(os.environ, PYTHONUNBUFFERED="1"))
         end = time.monotonic() + 60
         while time.monotonic() < end:
             if self.physics.poll() is not None:
