@@ -268,3 +268,21 @@ def test_interrupted_or_killed_demo_leaves_no_process(tmp_path, sig):
             p.kill()
         for pid in _procs_of(tmp_path):
             os.kill(pid, signal.SIGKILL)
+
+
+@needs_arduplane
+def test_orbit_sitl_arduplane_takes_off_prints_endpoints_and_records_truth(tmp_path):
+    import subprocess
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({"name": "x", "circle": {"center_m": [0, 0], "radius_m": 600.0},
+                                                      "airframe": AIRFRAME, "uavs": ONE, "mission": {"alt_m": 80.0}}))
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "sitl", str(tmp_path / "s.yaml"), "--autopilot",
+                        "arduplane", "--arduplane", BIN, "--speedup", "10", "--duration-s", "20",
+                        "--out-dir", str(tmp_path / "o"), "--param", "WP_LOITER_RAD=150"],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    assert "udpin:127.0.0.1:" in r.stdout and "tcp:127.0.0.1:" in r.stdout
+    rows = [line.split(",") for line in (tmp_path / "o" / "truth.csv").read_text().splitlines()[1:]]
+    assert rows and float(rows[-1][0]) >= 19.0
+    # LOITER at the mission altitude with the --param radius: course rate v / 150 m
+    om = sorted(abs(float(x[6])) for x in rows[-10:])
+    assert 20.0 / 250.0 < om[len(om) // 2] < 20.0 / 100.0, om
