@@ -30,10 +30,11 @@ SPEEDUP = 10.0
 AIRFRAME = {"v_c_mps": 20.0, "v_min_mps": 16.0, "v_max_mps": 24.0, "omega_max_radps": 0.1, "r_uav_m": 3.0}
 
 
-def scenario(uavs, t_max_s=500.0, name="ap"):
+def scenario(uavs, t_max_s=500.0, name="ap", wind=None):
     return parse_scenario({"name": name, "circle": {"center_m": [0.0, 0.0], "radius_m": 600.0},
                            "airframe": AIRFRAME, "coordination": {"clearance_c": 2.0, "safety_distance_m": 20.0},
-                           "sim": {"t_max_s": t_max_s}, "mission": {"alt_m": 100.0}, "uavs": uavs}, name)
+                           "sim": {"t_max_s": t_max_s}, "mission": {"alt_m": 100.0}, "uavs": uavs,
+                           **({"wind": wind} if wind else {})}, name)
 
 
 ONE = [{"id": 1, "x_m": 1300.0, "y_m": 300.0, "theta_deg": 90.0}]
@@ -134,6 +135,23 @@ def test_single_aircraft_takeoff_engage_on_circle(tmp_path, fdm):
         assert abs(r - 600.0) < 100.0, r
     ev = [d["event"] for d in decisions(s, 1)]
     assert "engaged" in ev and "refused" not in ev
+
+
+@needs_arduplane
+@pytest.mark.parametrize("fdm", ["jsbsim", "plane"])
+def test_scenario_wind_reaches_the_physics_and_the_circle_is_still_joined(tmp_path, fdm):
+    sc = scenario(ONE, wind={"speed_mps": 5.0, "from_deg": 270.0, "turbulence": 0})
+    with swarm_of(sc, tmp_path / "out", fdm) as s:
+        v = s.sitl.vehicle(1)
+        assert fly_until(s, lambda: s.states()[1] == "ON_CIRCLE", 400.0), s.states()
+        gs = []
+        t_end = s.sitl.t_s + 200.0          # > one lap of the circle (2 pi 600 / 20 = 190 s)
+        while s.sitl.t_s < t_end:
+            assert s.sitl.error is None
+            gs.append(v.truth.v_mps)
+            time.sleep(0.1)
+    # a 5 m/s wind from the West: ground speed up downwind, down upwind (airspeed held by TECS)
+    assert max(gs) - min(gs) > 5.0, (min(gs), max(gs))
 
 
 @needs_arduplane

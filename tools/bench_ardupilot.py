@@ -7,13 +7,15 @@ its first N UAVs, one ``arduplane`` + one companion per UAV + the relay, as fast
 (``--speedup`` request, default 50: JSBSim physics paced by nothing but the lockstep; builtin
 plane: ``arduplane --speedup 50``). Reports the wall time of the takeoff (boot to handover), the
 achieved sim/wall factor over ``--sim-s`` of flight after the handover, and what the companions
-did: loiter radius in INITIAL_LOITER (median v/|omega| of the truth) against R_l, and refused
+did: loiter radius in INITIAL_LOITER (median v/|omega| of the truth) against R_l, the radius error
+where each joined the circle (first ON_CIRCLE sample), and refused
 commands (COMMAND_ACK != ACCEPTED) in their decision logs.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import tempfile
@@ -50,11 +52,14 @@ def one(n: int, fdm: str, sim_s: float, speedup: float, binary: str | None) -> d
         states = swarm.states()
     finally:
         swarm.stop()
-    radii, refused = [], {}
+    radii, refused, arrival = [], {}, {}
+    r_o = sc.params.circle.radius_m
     for line in (out / "truth.csv").read_text().splitlines()[1:]:
         t, i, x, y, th, v, om, st = line.split(",")
         if st == "INITIAL_LOITER" and abs(float(om)) > 0.05:
             radii.append(float(v) / abs(float(om)))
+        if st == "ON_CIRCLE" and i not in arrival:      # radius error where it joined the circle
+            arrival[i] = round(math.hypot(float(x), float(y)) - r_o, 1)
     for uid in swarm.companion_ids:
         p = swarm.log_dir(uid) / "decisions.jsonl"
         for line in p.read_text().splitlines() if p.exists() else []:
@@ -66,7 +71,7 @@ def one(n: int, fdm: str, sim_s: float, speedup: float, binary: str | None) -> d
             "wall_s": round(w2 - w1, 1), "rtf": round((t_end - t_start) / (w2 - w1), 2) if w2 > w1 else None,
             "r_l_m": round(sc.params.r_l_m, 1),
             "loiter_radius_median_m": round(statistics.median(radii), 1) if radii else None,
-            "states_at_end": states, "refused_acks": refused, "out": str(out)}
+            "arrival_radius_error_m": arrival, "states_at_end": states, "refused_acks": refused, "out": str(out)}
 
 
 def main() -> int:
