@@ -441,7 +441,8 @@ class ArduPlaneSwarm:
 
     def _takeoff_all(self) -> None:
         """Every aircraft to a loiter at mission altitude; all in parallel, one step machine each."""
-        alt = self.scenario.mission_alt_m
+        sc = self.scenario
+        alt = sc.mission_alt_m
         params = self.mission_params()
         stage = {v.uav_id: "hb" for v in self.vehicles}
         next_try = {v.uav_id: 0.0 for v in self.vehicles}
@@ -478,9 +479,7 @@ class ArduPlaneSwarm:
                 elif s == "arm":
                     if v.armed:
                         if self.fdm == "jsbsim":
-                            self._control({"cmd": "release", "id": v.uav_id})
-                            stage[v.uav_id] = "released"
-                            next_try[v.uav_id] = now + 2.0
+                            stage[v.uav_id] = "home"
                         else:
                             stage[v.uav_id] = "climb"
                         continue
@@ -492,8 +491,18 @@ class ArduPlaneSwarm:
                 elif s == "loiter":
                     if self.set_mode(v.uav_id, LOITER):
                         stage[v.uav_id] = "done"
+                elif s == "home":
+                    # arming in the air made the air position home: put home back on the ground below
+                    # the start pose (origin altitude), so relative altitudes mean height above ground
+                    lat, lon, alt0, _ = self._home(sc.uavs[v.index])
+                    self.send_command(v, mavlink.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, lat, lon, alt0)
+                    if self.wait_ack(v, mavlink.MAV_CMD_DO_SET_HOME, 2.0) == 0:
+                        self._control({"cmd": "release", "id": v.uav_id})
+                        stage[v.uav_id] = "released"
+                    next_try[v.uav_id] = now + 1.0
                 elif s == "released":
-                    if v.phys is not None and v.phys.get("rel"):
+                    if v.phys is not None and v.phys.get("rel") and v.gpi is not None \
+                            and v.gpi.relative_alt / 1000.0 > alt - 20.0:
                         stage[v.uav_id] = "done"
                     else:
                         self._control({"cmd": "release", "id": v.uav_id})
