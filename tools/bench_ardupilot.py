@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from companion.demo import Swarm, auto_scale, scale_scenario  # noqa: E402
+from companion.demo import Swarm, auto_scale, for_airframe, scale_scenario  # noqa: E402
 from companion.scenario import load_scenario, parse_scenario  # noqa: E402
 from sitl.ardupilot.swarm import backend_factory  # noqa: E402
 
@@ -37,7 +37,7 @@ def first_n(sc, n):
 
 def one(n: int, fdm: str, sim_s: float, speedup: float, binary: str | None) -> dict:
     sc0 = load_scenario(None)
-    sc = scale_scenario(first_n(sc0, n), auto_scale(sc0))
+    sc = for_airframe(scale_scenario(first_n(sc0, n), auto_scale(sc0)))    # as orbit demo flies it
     out = Path(tempfile.mkdtemp(prefix=f"bench_ap_{fdm}{n}_"))
     w0 = time.monotonic()
     swarm = Swarm(sc, out, speedup=speedup, backend=backend_factory(binary, fdm))

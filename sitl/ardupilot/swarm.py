@@ -412,16 +412,19 @@ class ArduPlaneSwarm:
                 return True
         return False
 
-    def set_param(self, v: ApVehicle, name: str, value: float, timeout_s: float = 3.0) -> bool:
-        for _ in range(3):
+    def set_param(self, v: ApVehicle, name: str, value: float, timeout_s: float = 10.0) -> bool | None:
+        """True: set (echoed back); False: ArduPlane echoed another value; None: no answer (unknown name
+        or a busy machine: PARAM_SET is re-sent every second until ``timeout_s``)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
             v.params.pop(name, None)
             v.conn.mav.param_set_send(v.sysid, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
-            end = time.monotonic() + timeout_s / 3
-            while time.monotonic() < end:
+            step = min(end, time.monotonic() + 1.0)
+            while time.monotonic() < step:
                 if name in v.params:
                     return abs(v.params[name] - value) <= 1e-3 * max(1.0, abs(value))
                 time.sleep(0.01)
-        return False
+        return None
 
     def _rates(self, v: ApVehicle) -> None:
         for msg_id, hz in ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10), (mavlink.MAVLINK_MSG_ID_ATTITUDE, 10),
@@ -466,8 +469,11 @@ class ArduPlaneSwarm:
                     if v.mode is not None and v.gpi is not None:
                         self._rates(v)
                         for k, val in params.items():
-                            if not self.set_param(v, k, val):
-                                raise HarnessError(f"UAV {v.uav_id}: ArduPlane refused parameter {k}={val}")
+                            ok = self.set_param(v, k, val)
+                            if not ok:
+                                raise HarnessError(f"UAV {v.uav_id}: parameter {k}={val:g} " + (
+                                    "not answered by ArduPlane in 10 s (unknown name?)" if ok is None
+                                    else f"refused: ArduPlane kept {v.params.get(k)}"))
                         stage[v.uav_id] = "mode"
                     elif v.mode is not None:
                         self._rates(v)
