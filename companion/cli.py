@@ -95,7 +95,7 @@ DESCRIPTION = ("Companion-computer guidance for a fixed-wing swarm: bring N UAVs
 SUBCOMMANDS = {
     "simulate": (None, "fly a scenario on the kinematic simulator (paper eq. 1)"),
     "demo": ("companion.demo", "fly a scenario end to end: JSBSim + one companion per UAV + relay"),
-    "sitl": ("sitl.jsbsim.cli", "start JSBSim aircraft that speak MAVLink like ArduPlane"),
+    "sitl": ("sitl.ardupilot.cli", "start SITL aircraft: JSBSim speaking MAVLink like ArduPlane, or real ArduPlane"),
     "companion": ("companion.process", "run one UAV's companion against its autopilot"),
     "radio": ("sitl.peer_radio", "run the loopback peer-radio relay (range, loss, latency)"),
     "preflight": ("companion.preflight", "preflight checks against one autopilot or a swarm"),
