@@ -11,10 +11,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
-import numpy as np
-
-_np_hypot = np.hypot
-
 from companion.law import CoordinationLaw
 from companion.scenario import Scenario
 from companion.types import Mode, OwnState, PeerState
@@ -84,7 +80,7 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     progress_every = max(1, int(round(10.0 / dt)))
     on_circle = Mode.ON_CIRCLE
     pi, two_pi = math.pi, 2 * math.pi
-    sin, cos, hypot = math.sin, math.cos, math.hypot
+    sin, cos, hypot, sqrt = math.sin, math.cos, math.hypot, math.sqrt
     rng = range(n)
     all_on_since = None
     # Separation: the exact minimum over every step, without measuring every pair every step.
@@ -92,7 +88,13 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     # come below a threshold T for (d - T) / (2 v_max dt) steps; it is measured again only then.
     # T = max(smallest distance so far, safety distance): no step whose minimum could set a new
     # smallest distance or count as a violation goes unmeasured. Distances that matter are taken
-    # with numpy's hypot, as the reference does, so the figures are the same bit for bit.
+    # as the reference takes them, so the figures are the same bit for bit.
+    # The distance is the reference's: sqrt(dx^2 + dy^2) up to 40 UAVs, numpy's hypot beyond (numpy
+    # imported only then: it costs 0.1 s of a 1 s run); pairs compare on what it compares.
+    big = n > 40
+    if big:
+        import numpy as np
+        np_hypot = np.hypot
     pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
     due: dict[int, list[int]] = {0: list(range(len(pairs)))}
     next_check = [0] * len(pairs)
@@ -124,16 +126,23 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                 todo = due.pop(step, ())
             best = res.min_sep_m
             thr = best if best > s_safe else s_safe
-            kmin, dk = -1, math.inf
+            kmin, dk, dk2 = -1, math.inf, math.inf
             for k in todo:
                 if not full and next_check[k] != step:
                     continue      # a stale entry: this pair was rescheduled
                 i, j = pairs[k]
-                d = hypot(xs[i] - xs[j], ys[i] - ys[j])
-                if d <= dk + 1e-6:    # a candidate: measure it as the reference does
-                    dn = float(_np_hypot(xs[i] - xs[j], ys[i] - ys[j]))
-                    if dn < dk or (dn == dk and k < kmin):
-                        kmin, dk = k, dn
+                dx, dy = xs[i] - xs[j], ys[i] - ys[j]
+                if big:
+                    d = hypot(dx, dy)
+                    if d <= dk + 1e-6:    # a candidate: measure it as the reference does
+                        dn = float(np_hypot(dx, dy))
+                        if dn < dk or (dn == dk and k < kmin):
+                            kmin, dk = k, dn
+                else:
+                    d2 = dx * dx + dy * dy
+                    d = sqrt(d2)
+                    if d2 < dk2 or (d2 == dk2 and k < kmin):
+                        kmin, dk2, dk = k, d2, d
                 if thr < math.inf:
                     nxt = step + 1 + (int((d - thr) / closure) if d > thr else 0)
                 else:

@@ -37,6 +37,19 @@ def test_optimised_simulator_matches_the_reference_bit_for_bit(name, scenario):
            (fast.min_sep_m, fast.min_sep_t_s, fast.violation_steps, fast.steps)
 
 
+def test_a_big_swarm_takes_the_numpy_distances_as_the_reference_does():
+    """Past 40 UAVs both measure pairs with numpy's hypot: the same figures there too."""
+    from companion.params import LawParams
+    from sitl.generate import make_scenario, random_starts
+    p = LawParams.from_dicts({"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1,
+                              "r_uav_m": 1.5}, {"radius_m": 1000.0})
+    sc = make_scenario("big", p, random_starts(45, p, seed=2, r_max_m=6000.0), dt_s=0.1, t_max_s=60.0)
+    fast, ref = simulate(sc), reference_kinematic.simulate(sc)
+    assert fast.rows == ref.rows and fast.separation == ref.separation
+    assert (fast.min_sep_m, fast.min_sep_t_s, fast.min_sep_pair, fast.violation_steps) == \
+           (ref.min_sep_m, ref.min_sep_t_s, ref.min_sep_pair, ref.violation_steps)
+
+
 def test_a_pair_closer_than_the_safety_distance_is_counted_every_step():
     """The scheduled separation check must not skip steps below the safety distance: a swarm
     whose starts break Assumption 1 (two UAVs side by side, 6 m apart) counts the same steps."""
