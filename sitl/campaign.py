@@ -208,8 +208,9 @@ def make_spec(data: Any, source: str = "spec") -> Spec:
 
 
 def capacity(params: LawParams) -> int:
-    """How many clearance arcs ``c l_a + s`` fit round the circle."""
-    return int(math.floor(2.0 * math.pi * params.circle.radius_m / (params.clearance_rad * params.circle.radius_m)))
+    """How many clearance arcs ``c l_a + s`` fit round the circle (companion.scenario.clearance_n_max)."""
+    from companion.scenario import clearance_n_max
+    return clearance_n_max(params)
 
 
 def law_params(case: dict) -> LawParams:
@@ -486,7 +487,8 @@ def report(csv_path: str, out: Path, no_plots: bool = False) -> int:
         rows = read_csv(path)
     except (ValueError, KeyError) as exc:
         raise ConfigError("--report", f"not a campaign table: {exc}", "give a campaign's runs.csv") from None
-    out.mkdir(parents=True, exist_ok=True)
+    from companion.argcheck import out_dir
+    out = out_dir(out, "--out")
     summary = summarize_rows(rows)
     summary.update(source=str(path), throughput_swarms_per_min=None, wall_s=None,
                    cpu_s_per_swarm=sum(r["wall_s"] or 0.0 for r in rows) / max(1, len(rows)))
@@ -599,14 +601,8 @@ def add_arguments(p) -> None:
 def spec_from_args(args) -> Spec:
     data: dict[str, Any] = {}
     if args.spec:
-        import yaml
-        path = Path(args.spec)
-        if not path.is_file():
-            raise ConfigError("spec", f"no such file {args.spec!r}", "give a campaign YAML")
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError("spec", f"not YAML: {str(exc).splitlines()[0]}", "fix the file") from None
+        from companion.yamlfile import read_yaml
+        data = read_yaml(args.spec, "a campaign spec YAML file") or {}
         if not isinstance(data, dict):
             raise ConfigError("spec", "must be a mapping of keys", "write key: value pairs")
     for key in list(PARAM_DEFAULTS) + list(RUN_DEFAULTS):
@@ -645,8 +641,8 @@ def run(args) -> int:
         cases = make_cases(spec)
     except ConfigError as exc:
         raise _flagged(exc, args) from None
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from companion.argcheck import out_dir
+    out = out_dir(args.out, "--out")
     console = Console(stderr=True)
     t0 = time.perf_counter()
     bad = [0]

@@ -104,6 +104,14 @@ def test_bad_input_is_one_line_naming_the_flag_exit_2_nothing_flown(tmp_path, ca
     assert not out.exists()
 
 
+def test_an_output_folder_that_is_a_file_is_refused(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["campaign", "--runs", "2", "--quiet", "--out", str(f)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--out" in err and f.read_text() == "x"
+
+
 def test_a_bad_yaml_key_names_the_key(tmp_path, capsys):
     spec = tmp_path / "bad.yaml"
     spec.write_text("runs: 2\nradius: 900\n")
