@@ -304,3 +304,83 @@ def test_orbit_sitl_arduplane_takes_off_prints_endpoints_and_records_truth(tmp_p
     # LOITER at the mission altitude with the --param radius: course rate v / 150 m
     om = sorted(abs(float(x[6])) for x in rows[-10:])
     assert 20.0 / 250.0 < om[len(om) // 2] < 20.0 / 100.0, om
+
+
+# ----------------------------------------------------------------------------- a parked aircraft
+
+@needs_arduplane
+def test_that_the_companion_never_engages_a_disarmed_aircraft_on_the_ground(tmp_path):
+    """ArduPlane accepts GUIDED while disarmed on the ground and then ACCEPTS guided commands: the
+    companion must refuse, say why, ask for nothing and send no setpoint, even in GUIDED."""
+    import subprocess
+
+    from pymavlink import mavutil
+
+    from companion.demo import swarm_dict
+    from sitl.ardupilot.launcher import ArduPlaneProcess, InstanceBlock, InstanceSpec, default_plane_parm, \
+        resolve_binary
+    from sitl.ports import free_udp_port
+
+    sc = scenario(ONE)
+    binary = resolve_binary(BIN)
+    block = InstanceBlock(1)
+    port = free_udp_port()
+    ap = ArduPlaneProcess(binary, InstanceSpec(1, block.base, 1, (47.397742, 8.545594, 488.0, 0.0), tmp_path / "ap",
+                                               "plane", [default_plane_parm(binary)], 5.0,
+                                               f"udpclient:127.0.0.1:{port}"))
+    cfg = tmp_path / "swarm.yaml"
+    cfg.write_text(yaml.safe_dump(swarm_dict(sc, {1: f"udpin:127.0.0.1:{port}"}, "relay:127.0.0.1:9")))
+    logs = tmp_path / "uav1"
+    comp = gcs = None
+    try:
+        ap.start()
+        gcs = mavutil.mavlink_connection(f"tcp:127.0.0.1:{ap.spec.mavlink_tcp_port}", source_system=255,
+                                         source_component=190, retries=50)
+        gcs.wait_heartbeat(timeout=60)
+        comp = subprocess.Popen([sys.executable, "-m", "companion.process", "--config", str(cfg), "--id", "1",
+                                 "--engage", "--log-dir", str(logs)], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.STDOUT)
+
+        def dec():
+            p = logs / "decisions.jsonl"
+            return [json.loads(x) for x in p.read_text().splitlines() if x.strip()] if p.exists() else []
+
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not any(d["event"] == "engage_refused" for d in dec()):
+            time.sleep(0.2)
+        # the pilot (or a mistake) selects GUIDED on the parked aircraft: ArduPlane accepts it
+        gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_SET_MODE, 0,
+                                  mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15, 0, 0, 0, 0, 0)
+        end = time.monotonic() + 30
+        in_guided = False
+        while time.monotonic() < end and not in_guided:
+            m = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+            in_guided = m is not None and m.get_srcSystem() == 1 and m.custom_mode == 15
+        time.sleep(3.0)
+    finally:
+        if comp is not None:
+            comp.terminate()
+            comp.wait(10)
+        if gcs is not None:
+            gcs.close()
+        ap.stop()
+        block.release()
+    d = dec()
+    events = [x["event"] for x in d]
+    refused = [x["reason"] for x in d if x["event"] == "engage_refused"]
+    assert in_guided, "ArduPlane did not accept GUIDED on the ground (its behaviour changed?)"
+    assert refused and any("disarmed" in r or "ON_GROUND" in r for r in refused), refused
+    assert "engaged" not in events and "engage_requested" not in events
+    from pymavlink import mavutil as mu
+    log = mu.mavlink_connection(str(logs / "autopilot.tlog"), dialect="ardupilotmega")
+    sent = []
+    while True:
+        msg = log.recv_match(type=["SET_ATTITUDE_TARGET", "COMMAND_LONG", "COMMAND_INT"])
+        if msg is None:
+            break
+        if msg.get_srcComponent() == 191 and (msg.get_type() == "SET_ATTITUDE_TARGET"
+                                              or msg.command in (mu.mavlink.MAV_CMD_DO_SET_MODE,
+                                                                 mu.mavlink.MAV_CMD_GUIDED_CHANGE_SPEED,
+                                                                 mu.mavlink.MAV_CMD_DO_REPOSITION)):
+            sent.append(msg.get_type())
+    assert not sent, f"the companion commanded a parked aircraft: {sent[:5]}"
