@@ -1,13 +1,23 @@
 """The autopilot link: one MAVLink 2 connection to one autopilot, wrapped small.
 
 pymavlink's ``mavutil`` is used only as the transport (it opens ``udpin:``, ``udpout:``, ``tcp:``,
-serial ``/dev/tty..,BAUD`` and so on); parsing is ours, one robust parser per link that is reset
-on any exception, and sending is ours: we encode as sysid = vehicle id, component 191
-(MAV_COMP_ID_ONBOARD_COMPUTER). Every frame sent and received is appended to a tlog
-(pymavlink-compatible: 8-byte big-endian wall-clock microseconds + the raw frame) and flushed.
+serial ``/dev/tty..,BAUD`` and so on); parsing is ours and sending is ours: we encode as
+sysid = vehicle id, component 191 (MAV_COMP_ID_ONBOARD_COMPUTER). Every frame sent and received is
+appended to a tlog (pymavlink-compatible: 8-byte big-endian wall-clock microseconds + the raw
+frame) and flushed.
 
-Nothing received ever raises: :meth:`AutopilotLink.recv_all` returns the parsed messages (bad
-data counted in :attr:`bad_frames`).
+Parsing: over UDP **one fresh parser per datagram** (a stray or truncated datagram can never eat
+the start of the next one, which may come from someone else); over a stream (TCP, serial) one
+parser per link, reset on any exception.
+
+Lock: the link passes nothing but the target autopilot's heartbeat (sysid ``target_sysid``,
+component 1, an autopilot type) until the first one arrives; that heartbeat **locks** the link to
+its sender's UDP address. From then on only frames from that address with that sysid and
+component 1 are returned, and over UDP we send only to that address. Everything else is dropped
+and counted by reason in :attr:`rejected` (``wrong_address``, ``other_system``, ``before_lock``,
+``bad_data``).
+
+Nothing received ever raises: :meth:`AutopilotLink.recv_all` returns the accepted messages.
 """
 from __future__ import annotations
 
@@ -30,6 +40,7 @@ AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1
 NOT_AUTOPILOT_TYPES = frozenset({mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_GIMBAL,
                                  mavlink.MAV_TYPE_ADSB, mavlink.MAV_TYPE_CAMERA, mavlink.MAV_TYPE_ANTENNA_TRACKER})
 _MAX_READS = 500
+_UDP_KINDS = ("udpin", "udpout", "udp")
 
 
 @dataclass(frozen=True)
@@ -99,9 +110,14 @@ class AutopilotLink:
             self._conn = mavutil.mavlink_connection(spec.device, source_system=own_sysid,
                                                     source_component=COMPONENT_ID)
         self._conn.first_byte = False  # never let a hostile first byte switch us to MAVLink 1
+        self.kind = spec.kind
+        self._datagrams = spec.kind in _UDP_KINDS
         self._parser = self._new_parser()
         self._enc = mavlink.MAVLink(None, srcSystem=own_sysid, srcComponent=COMPONENT_ID)
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
+        #: the locked autopilot's address (UDP: (host, port); streams: the string "stream"), None until locked
+        self.locked_address: tuple | str | None = None
+        self.rejected: dict[str, int] = {}
         self.bad_frames = 0
         self.rx_frames = 0
         self.tx_frames = 0
@@ -126,26 +142,74 @@ class AutopilotLink:
         except Exception:  # noqa: BLE001 - a closed/odd fd: just sleep
             time.sleep(min(timeout_s, 0.05))
 
+    def _count(self, reason: str, n: int = 1) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + n
+
+    def _read(self) -> tuple[bytes, tuple | str | None]:
+        """One read: (bytes, sender address); UDP reads one datagram and keeps its sender."""
+        if self._datagrams:
+            data, addr = self._conn.port.recvfrom(65535)
+            return data, addr
+        return self._conn.recv(65535), "stream"
+
+    def _parse(self, data: bytes) -> list:
+        if self._datagrams:   # a fresh parser per datagram: nothing carries over to the next one
+            p = self._new_parser()
+            try:
+                return p.parse_buffer(data) or []
+            except Exception:  # noqa: BLE001 - hostile bytes: drop this datagram
+                self.bad_frames += 1
+                self._count("bad_data")
+                return []
+        try:
+            return self._parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - reset the parser, drop these bytes
+            self._parser = self._new_parser()
+            self.bad_frames += 1
+            self._count("bad_data")
+            return []
+
+    def _accepts(self, m, addr) -> bool:
+        """The lock: only the target autopilot's frames, from the address of its first heartbeat."""
+        if self.locked_address is None:
+            if not is_autopilot_heartbeat(m, self.target_sysid):
+                self._count("before_lock")
+                return False
+            self.locked_address = addr
+            return True
+        if addr != self.locked_address:
+            self._count("wrong_address")
+            return False
+        if m.get_srcSystem() != self.target_sysid or m.get_srcComponent() != AUTOPILOT_COMPONENT:
+            self._count("other_system")   # e.g. a GCS routed through the autopilot: not an error
+            return False
+        return True
+
     def recv_all(self) -> list:
-        """Every message that has arrived (non-blocking); hostile bytes are dropped and counted."""
+        """Every accepted message that has arrived (non-blocking); the rest is dropped and counted."""
         out = []
         for _ in range(_MAX_READS):
             try:
-                data = self._conn.recv(65535)
+                data, addr = self._read()
+            except (BlockingIOError, InterruptedError):
+                break
             except Exception:  # noqa: BLE001 - e.g. ECONNREFUSED on UDP, a serial hiccup
-                data = b""
+                data, addr = b"", None
+                if self._datagrams:
+                    continue
             if not data:
                 break
-            try:
-                msgs = self._parser.parse_buffer(bytes(data)) or []
-            except Exception:  # noqa: BLE001 - reset the parser, drop these bytes
-                self._parser = self._new_parser()
-                self.bad_frames += 1
-                continue
             now = time.time()
-            for m in msgs:
-                if m.get_type() == "BAD_DATA":
-                    self.bad_frames += 1
+            for m in self._parse(bytes(data)):
+                try:
+                    if m.get_type() == "BAD_DATA":
+                        self.bad_frames += 1
+                        self._count("bad_data")
+                        continue
+                    if not self._accepts(m, addr):
+                        continue
+                except Exception:  # noqa: BLE001 - a malformed object from the parser
+                    self._count("bad_data")
                     continue
                 self.rx_frames += 1
                 if self.tlog is not None:
@@ -165,7 +229,10 @@ class AutopilotLink:
             return False
         self._enc.seq = (self._enc.seq + 1) % 256
         try:
-            self._conn.write(buf)
+            if self._datagrams and isinstance(self.locked_address, tuple):
+                self._conn.port.sendto(buf, self.locked_address)   # never to a spoofer that wrote to us
+            else:
+                self._conn.write(buf)
         except Exception:  # noqa: BLE001
             self.send_errors += 1
             return False

@@ -26,6 +26,7 @@ from dataclasses import asdict
 from typing import Callable
 
 from .geo import enu_from_geodetic, geodetic_from_enu, yaw_to_theta, wrap_pi
+from .intake import SPEED_SLACK_MPS, ModeFilter, TelemetryGate
 from .law import CoordinationLaw
 from .link import AutopilotLink, is_autopilot_heartbeat, mavlink
 from .logs import CompanionLogs, own_row, peer_rows
@@ -48,6 +49,8 @@ ACK_TIMEOUT_S = 2.0            # wall: a command without an ACK is resent, at mo
 ACK_TRIES = 3
 PARAM_TIMEOUT_S = 10.0         # wall: all parameters must have arrived by then
 HEARTBEAT_TIMEOUT_S = 3.0      # wall: autopilot heartbeat silence = link lost
+MODE_CONFIRM_S = 0.5           # autopilot s: a new mode must persist over 2 consecutive heartbeats this far apart
+REJECT_LOG_PERIOD_S = 1.0      # wall: each intake rejection reason is logged at most this often (all are counted)
 CMD_NAMES = {mavlink.MAV_CMD_DO_SET_MODE: "DO_SET_MODE", mavlink.MAV_CMD_GUIDED_CHANGE_SPEED: "GUIDED_CHANGE_SPEED",
              mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE: "GUIDED_CHANGE_ALTITUDE",
              mavlink.MAV_CMD_DO_REPOSITION: "DO_REPOSITION", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: "SET_MESSAGE_INTERVAL"}
@@ -139,6 +142,17 @@ class Companion:
         self.latencies_s: list[float] = []
         self.tick_cpu_s: list[float] = []
         self.cpu0 = time.process_time()
+        # hardened intake (companion/intake.py): plausibility, stalls, mode confirmation
+        g = cfg.guidance
+        self.gate = TelemetryGate(cfg.params.airframe.v_max_mps + g.wind_margin_mps + SPEED_SLACK_MPS,
+                                  g.link_timeout_s)
+        self.mode_filter = ModeFilter(MODE_CONFIRM_S)
+        self.rejected: dict[str, int] = {}
+        self._reject_logged: dict[str, float] = {}
+        self.last_step_wall: float | None = None
+        self.drop_batch = False
+        self.stalls = 0
+        self.rates_requested = False
         self.logs.decision(None, "start", None, f"companion {self.vid} on {autopilot_uri}, peers {uri}",
                            engage=engage)
 
@@ -156,6 +170,7 @@ class Companion:
         self.phase = Phase.REFUSED
         self.refusal = why
         self.exit_code = EXIT_FAIL
+        self._restore_rates()
         self.logs.decision(self.t_ap, "refused", self._mode_name(), why)
         self.say("refused: " + why, mavlink.MAV_SEVERITY_ERROR)
         sys.stderr.write(f"orbit companion {self.vid}: refused: {why}\n")
@@ -179,14 +194,48 @@ class Companion:
         return self.exit_code
 
     def step(self) -> None:
+        start = self.clock()
+        gap = None if self.last_step_wall is None else start - self.last_step_wall
+        self.last_step_wall = start
         msgs = self.link.recv_all()
         now = self.clock()
-        for m in msgs:
-            try:
-                self.handle(m, now)
-            except Exception as exc:  # noqa: BLE001 - a message we could not handle never stops us
-                self.logs.decision(self.t_ap, "internal_error", self._mode_name(), f"{m.get_type()}: {exc!r}")
+        # we stalled (SIGSTOP, swap, a long GC): what queued meanwhile is stale, never commanded from
+        self.drop_batch = gap is not None and gap > self.cfg.guidance.link_timeout_s
+        if self.drop_batch:
+            self._stalled(f"companion loop stalled {gap:.2f} s (> {self.cfg.guidance.link_timeout_s:g} s): "
+                          f"{len(msgs)} queued frames dropped")
+        try:
+            for m in msgs:
+                try:
+                    self.handle(m, now)
+                except Exception as exc:  # noqa: BLE001 - a message we could not handle never stops us
+                    self.logs.decision(self.t_ap, "internal_error", self._mode_name(), f"{m.get_type()}: {exc!r}")
+        finally:
+            self.drop_batch = False
         self.timers(now)
+
+    def _stalled(self, why: str) -> None:
+        """A stall (ours or the telemetry's): stop commanding now; fresh telemetry resumes (link_restored)."""
+        self.stalls += 1
+        self.logs.decision(self.t_ap, "stall", self._mode_name(), why, phase=self.phase.value)
+        if self.phase is Phase.ENGAGED:
+            self.phase = Phase.HOLD
+            self.say("stall: holding", mavlink.MAV_SEVERITY_WARNING)
+
+    def _reject(self, reason: str, detail: str) -> None:
+        """An autopilot frame not taken: counted always, logged at most once per second per reason."""
+        n = self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        now = self.clock()
+        last = self._reject_logged.get(reason)
+        if last is None or now - last >= REJECT_LOG_PERIOD_S:
+            self._reject_logged[reason] = now
+            self.logs.decision(self.t_ap, "rejected", self._mode_name(), f"{reason}: {detail}", reason_code=reason,
+                               count=n)
+
+    def _ap_clock(self, now: float) -> float:
+        """Our best estimate of the autopilot's clock now (s)."""
+        t = self.gate.ap_time(now)
+        return now if t is None else t
 
     def timers(self, now: float) -> None:
         if now >= self.next_hb_wall:
@@ -271,24 +320,47 @@ class Companion:
             self.ap_mode = m.custom_mode
             self.phase = Phase.CHECKING
             self.check_started_wall = now
-            self._request_rates()
-            self._request_params()
+            self._request_params()      # rates only once the parameters passed (_check_params)
             return
-        old, self.ap_mode = self.ap_mode, m.custom_mode
+        # a mode change counts once it persists (a single forged heartbeat changes nothing)
+        confirmed, dropped = self.mode_filter.update(self.ap_mode, m.custom_mode, self._ap_clock(now))
+        if dropped is not None:
+            self._reject("mode_unconfirmed", f"{MODE_NAMES.get(dropped, dropped)} in a heartbeat, not confirmed by "
+                                             "the next: ignored")
+        old = self.ap_mode
+        if confirmed:
+            self.ap_mode = m.custom_mode
+        if m.custom_mode != self.ap_mode:
+            return   # not (yet) confirmed
         if self.phase in (Phase.ENGAGED, Phase.HOLD) and m.custom_mode != GUIDED:
             self.disengage(f"autopilot left GUIDED (now {MODE_NAMES.get(m.custom_mode, m.custom_mode)})")
         elif self.phase is Phase.STANDBY and m.custom_mode == GUIDED and not self.engage_requested:
             self.engage("operator selected GUIDED" if old != GUIDED else "autopilot in GUIDED")
 
-    def _request_rates(self) -> None:
+    def _rates(self) -> tuple[tuple[int, float], ...]:
         g = self.cfg.guidance
-        for msg_id, hz in ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, g.rate_hz),
-                           (mavlink.MAVLINK_MSG_ID_ATTITUDE, g.rate_hz),
-                           (mavlink.MAVLINK_MSG_ID_VFR_HUD, 2.0),
-                           (mavlink.MAVLINK_MSG_ID_HEARTBEAT, g.heartbeat_rate_hz)):
-            us = 1e6 / hz
+        return ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, g.rate_hz), (mavlink.MAVLINK_MSG_ID_ATTITUDE, g.rate_hz),
+                (mavlink.MAVLINK_MSG_ID_VFR_HUD, 2.0), (mavlink.MAVLINK_MSG_ID_HEARTBEAT, g.heartbeat_rate_hz))
+
+    def _request_rates(self) -> None:
+        """SET_MESSAGE_INTERVAL, sent only once the parameter checks passed (see _restore_rates)."""
+        if self.rates_requested:
+            return
+        self.rates_requested = True
+        for msg_id, hz in self._rates():
             # acks of SET_MESSAGE_INTERVAL are matched by command id only: log them, don't track
-            self.link.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, us)
+            self.link.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
+        self.logs.decision(self.t_ap, "rates_set", None, ", ".join(f"msg {i} at {hz:g} Hz" for i, hz in self._rates()))
+
+    def _restore_rates(self) -> None:
+        """Refusing after the rates were changed: give each stream back its default (interval 0 =
+        default rate, MAVLink SET_MESSAGE_INTERVAL param2; -1 would disable it)."""
+        if not self.rates_requested:
+            return
+        self.rates_requested = False
+        for msg_id, _ in self._rates():
+            self.link.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 0)
+        self.logs.decision(self.t_ap, "rates_restored", None, "SET_MESSAGE_INTERVAL 0 (default) for every stream")
 
     def _param(self, name: str) -> float | None:
         if name in self.params:
@@ -324,6 +396,7 @@ class Companion:
             return
         self.roll_limit_rad = math.radians(min(roll_lim, g.max_bank_deg))
         wp = self.params.get("WP_LOITER_RAD")
+        self._request_rates()           # the checks passed: now the telemetry rates (restored on a refusal)
         self.phase = Phase.STANDBY
         self.logs.decision(self.t_ap, "ready", None,
                            f"ROLL_LIMIT_DEG {roll_lim:g} (need {need:.1f}), airspeed {lo:g}..{hi:g}, "
@@ -404,22 +477,34 @@ class Companion:
     # ------------------------------------------------------------------ telemetry -> tick
     def _position(self, m, now: float) -> None:
         t = m.time_boot_ms / 1000.0
-        if self.t_ap is not None:
-            if t < self.t_ap - 1e-3:
-                self.logs.decision(t, "clock_fault", self._mode_name(),
-                                   f"autopilot clock went back {self.t_ap:.3f} -> {t:.3f} s (reboot?)")
-                self.t_ap = t
-                self.last_tick_t = None
-                if self.phase in (Phase.ENGAGED, Phase.HOLD):
-                    self.disengage("autopilot clock went back")
-                return
-            if t <= self.t_ap:
-                self.stale += 1
-                return   # clock stopped (or a duplicate): no new state, no tick
         lat, lon = m.lat / 1e7, m.lon / 1e7
         if not (-90 <= lat <= 90 and -180 <= lon <= 180) or (m.lat == 0 and m.lon == 0):
             self.stale += 1
+            self._reject("invalid_position", f"lat/lon {lat}, {lon}")
             return
+        if self.drop_batch:
+            self._reject("stale", "queued while the companion stalled")
+            return
+        x, y, _ = enu_from_geodetic(lat, lon, 0.0, self.cfg.origin)
+        v = self.gate.judge(t, x, y, now)
+        if v.action == "drop":
+            if v.reason == "duplicate":
+                self.stale += 1   # clock stopped (or a duplicate): no new state, no tick
+                return
+            self._reject(v.reason, v.detail)
+            if v.reason == "stale" and self.phase is Phase.ENGAGED:
+                self._stalled(f"stale telemetry: {v.detail}")
+            return
+        if v.action == "reboot":
+            self.logs.decision(t, "clock_fault", self._mode_name(),
+                               f"autopilot clock went back {self.t_ap:.3f} -> {t:.3f} s (reboot): {v.detail}")
+            self.t_ap = t
+            self.last_tick_t = None
+            if self.phase in (Phase.ENGAGED, Phase.HOLD):
+                self.disengage("autopilot clock went back")
+            return
+        if v.action == "resync":
+            self.logs.decision(t, "telemetry_resync", self._mode_name(), f"{v.reason}: {v.detail}")
         self.t_ap = t
         self.gpi, self.gpi_wall = m, now
         self.last_tel_wall = now
@@ -431,6 +516,9 @@ class Companion:
             return
         if self.last_tick_t is not None and t - self.last_tick_t < 0.9 / self.cfg.guidance.rate_hz:
             return
+        if self.mode_filter.pending and self.ap_mode == GUIDED:
+            self.rejected["tick_mode_unconfirmed"] = self.rejected.get("tick_mode_unconfirmed", 0) + 1
+            return   # the last heartbeat said another mode: no setpoint until the next one settles it
         self.last_tick_t = t
         self.tick(m, t, now)
 
@@ -507,6 +595,8 @@ class Companion:
                 "process_cpu_s": round(cpu, 3),
                 "process_cpu_per_tick_ms": round(1e3 * cpu / self.ticks, 3) if self.ticks else None,
                 "rx_frames": self.link.rx_frames, "bad_frames": self.link.bad_frames, "tx_frames": self.link.tx_frames,
+                "link_rejections": dict(getattr(self.link, "rejected", {})), "intake_rejections": dict(self.rejected),
+                "stalls": self.stalls,
                 "peer_rejections": self.bus.rejections(), "peers_sent": self.bus.sent,
                 "t_engaged_s": self.engaged_at, "t_last_s": self.t_ap}
 
