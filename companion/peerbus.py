@@ -14,9 +14,10 @@ The layout, rates and reasons are in ``companion/PEERBUS.md``.
 :class:`PeerBus` is logic only: it encodes, decodes, validates and tracks peers; bytes move through a
 transport (``send(bytes)``, ``recv_all() -> list[bytes]``, ``close()``) picked by URI with
 :func:`make_transport`. Time is always passed in (``time_s`` / ``now_s``, the autopilot's clock);
-the bus never reads the wall clock for ages or rates. (The one exception is the *initial MAVLink
-signing timestamp*, which the signing spec defines as 10 us units since 2015-01-01 so that replay
-protection survives a reboot; it is read once at construction and can be injected.)
+the bus never reads the wall clock for ages or rates. (The one exception is MAVLink *signing*: the
+spec's timestamp is 10 us units since 2015-01-01 UTC, so each signed frame is stamped from the
+host's clock (strictly increasing, never behind it), and a received frame older than
+``signing_window_s`` of our clock is a replay, which survives a restart; the clock can be injected.)
 """
 from __future__ import annotations
 
@@ -56,9 +57,16 @@ ANGLE_LIMIT_RAD = 1.0e3
 SPEED_LIMIT_MPS = 200.0
 #: a forward sequence jump at least this large after a silence counts as a restart, not as losses
 RESTART_GAP = 1 << 16
-#: MAVLink signing: a new stream may start at most this far (10 us units = 60 s) behind our clock
-_SIGNING_NEW_STREAM_WINDOW = 6_000_000
+#: MAVLink signing: a frame stamped more than this behind our clock is refused as a replay (s); the
+#: spec suggests 60 s for a new stream, we take less so a freshly restarted receiver refuses a 5 s
+#: old replay; it must cover the radio latency plus the clock offset between companions
+SIGNING_WINDOW_S = 3.0
 _SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01T00:00:00Z
+#: an unsigned peer's sequence number may jump forward at most this much and still be taken at once;
+#: a bigger jump (or a step back) becomes the reference only after CANDIDATE_CONFIRM consecutive
+#: frames continue it with nothing from the current stream in between
+MAX_SEQ_STEP = 256
+CANDIDATE_CONFIRM = 3
 _IFLAG_SIGNED = 0x01
 _SIGNATURE_LEN = 13
 
@@ -168,7 +176,8 @@ class PeerEvent:
 
     ``kind``: ``"peer_joined"`` (first valid message of a peer, or again after a drop),
     ``"peer_dropped"`` (silent longer than ``timeout_s``), ``"send_failed"`` (the transport
-    raised; logged once until a send succeeds again).
+    raised; logged once until a send succeeds again), ``"peer_resequenced"`` (a sequence jump
+    confirmed by consecutive frames while the old stream stayed silent).
     """
 
     kind: str
@@ -320,6 +329,11 @@ def decode_global_position(msg) -> GlobalPosition | str:
                               msg.relative_alt * 1e-3, msg.vx * 1e-2, msg.vy * 1e-2, msg.vz * 1e-2, hdg)
     except Exception as exc:
         return f"undecodable: {type(exc).__name__}"
+
+
+def signing_clock_now() -> int:
+    """The MAVLink signing clock: 10 us units since 2015-01-01T00:00:00Z, from the host's clock."""
+    return int(max(time.time() - _SIGNING_EPOCH_UNIX_S, 0.0) * 100_000)
 
 
 def _clamp_int(value: float, lo: int, hi: int) -> int:
@@ -589,6 +603,8 @@ class _Peer:
     out_of_order: int = 0
     drops: int = 0
     global_position: GlobalPosition | None = None
+    candidate: OrbitMessage | None = None    # a sequence jump waiting to be confirmed
+    candidate_n: int = 0
 
 
 class _RateGate:
@@ -620,15 +636,17 @@ class PeerBus:
       only correctly signed, fresh (non-replayed) messages are accepted.
     - ``orbit_rate_hz`` / ``global_position_rate_hz``: send rates; :meth:`publish` may be called
       faster (every control tick) and sends only when due.
-    - ``signing_timestamp``: initial signing timestamp (10 us units since 2015-01-01); default from
-      the host's clock, read once here.
+    - ``signing_clock``: a callable giving the signing clock (10 us units since 2015-01-01 UTC);
+      default :func:`signing_clock_now`. ``signing_timestamp=N`` is a frozen clock at N (tests).
+    - ``signing_window_s``: a signed frame stamped more than this behind our clock is a replay.
     """
 
     def __init__(self, own_id: int, transport: Transport, swarm_ids: Iterable[int] | None = None,
                  timeout_s: float = 1.5, signing_key: bytes | None = None, *,
                  orbit_rate_hz: float = 5.0, global_position_rate_hz: float = 5.0,
                  component_id: int = COMPONENT_ID, signing_link_id: int = 0,
-                 signing_timestamp: int | None = None):
+                 signing_timestamp: int | None = None, signing_clock: Callable[[], int] | None = None,
+                 signing_window_s: float = SIGNING_WINDOW_S):
         if isinstance(own_id, bool) or not isinstance(own_id, int) or not 1 <= own_id <= 255:
             raise PeerBusError(f"own_id must be a MAVLink system id 1..255, got {own_id!r}")
         if not (isinstance(timeout_s, (int, float)) and math.isfinite(timeout_s) and timeout_s > 0):
@@ -645,12 +663,14 @@ class PeerBus:
         self._transport = transport
         self._key = None if signing_key is None else bytes(signing_key)
         self._enc = _mav.MAVLink(None, srcSystem=own_id, srcComponent=self.component_id)
+        if signing_clock is None:
+            signing_clock = signing_clock_now if signing_timestamp is None else (lambda: int(signing_timestamp))
+        self._signing_clock = signing_clock
+        self._signing_window = int(float(signing_window_s) * 100_000)
         if self._key is not None:
-            if signing_timestamp is None:
-                signing_timestamp = int(max(time.time() - _SIGNING_EPOCH_UNIX_S, 0.0) * 100_000)
             self._enc.signing.secret_key = self._key
             self._enc.signing.link_id = int(signing_link_id) & 0xFF
-            self._enc.signing.timestamp = int(signing_timestamp)
+            self._enc.signing.timestamp = int(signing_clock())
             self._enc.signing.sign_outgoing = True
         self._streams: dict[tuple[int, int, int], int] = {}
         self._orbit_gate = _RateGate(float(orbit_rate_hz))
@@ -713,6 +733,8 @@ class PeerBus:
         return Published(orbit_seq, sent_gpi)
 
     def _send(self, msg, time_s: float) -> bool:
+        if self._key is not None:   # the spec: at least the current time, strictly increasing (pymavlink adds 1)
+            self._enc.signing.timestamp = max(self._enc.signing.timestamp, int(self._signing_clock()))
         buf = msg.pack(self._enc)  # signs when a key is set (and advances the signing timestamp)
         self._enc.seq = (self._enc.seq + 1) % 256
         try:
@@ -811,13 +833,11 @@ class PeerBus:
         ts = int.from_bytes(buf[-12:-6], "little")
         key = (link_id, msg.get_srcSystem(), msg.get_srcComponent())
         last = self._streams.get(key)
-        if last is not None:
-            if ts <= last:
-                return "replayed"
-        elif ts + _SIGNING_NEW_STREAM_WINDOW < self._enc.signing.timestamp:
+        if last is not None and ts <= last:
+            return "replayed"
+        if ts + self._signing_window < int(self._signing_clock()):   # old: a replay, even right after our restart
             return "replayed"
         self._streams[key] = ts
-        self._enc.signing.timestamp = max(self._enc.signing.timestamp, ts)
         return None
 
     def _take_orbit(self, m: OrbitMessage, now_s: float) -> None:
@@ -831,9 +851,19 @@ class PeerBus:
                 if gap == 0:
                     peer.duplicates += 1
                     return self._count("duplicate")
-                if gap >= SEQ_MODULO // 2:
-                    peer.out_of_order += 1
-                    return self._count("out_of_order")
+                if gap > MAX_SEQ_STEP:   # a step back or a big jump: not the reference until confirmed
+                    if gap >= SEQ_MODULO // 2:
+                        peer.out_of_order += 1
+                        self._count("out_of_order")
+                    else:
+                        self._count("seq_jump")
+                    if not self._candidate(peer, m):
+                        return None
+                    self._events.append(PeerEvent("peer_resequenced", m.uav_id, now_s,
+                                                  f"seq {peer.last.seq} -> {m.seq}: {CANDIDATE_CONFIRM} consecutive "
+                                                  "frames, the old stream silent"))
+                    gap = 1
+                peer.candidate, peer.candidate_n = None, 0   # the current stream goes on: forget any jump
                 peer.lost += gap - 1
                 peer.received += 1
             else:  # back after a drop: continue counting losses unless it evidently restarted
@@ -849,6 +879,17 @@ class PeerBus:
         gp = self._pending_gpi.pop(m.uav_id, None)
         if gp is not None:
             peer.global_position = gp
+
+    @staticmethod
+    def _candidate(peer: _Peer, m: OrbitMessage) -> bool:
+        """Track a sequence jump; True once CANDIDATE_CONFIRM consecutive frames continue it."""
+        c = peer.candidate
+        if c is not None and 0 < (m.seq - c.seq) % SEQ_MODULO <= MAX_SEQ_STEP:
+            peer.candidate_n += 1
+        else:
+            peer.candidate_n = 1
+        peer.candidate = m
+        return peer.candidate_n >= CANDIDATE_CONFIRM
 
     def _expire(self, now_s: float) -> None:
         for p in self._peers.values():

@@ -14,6 +14,11 @@ A client registers by sending anything (an empty datagram registers without bein
 sysid is learnt from the MAVLink header of its packets. Clients silent for ``client_timeout_s`` are
 forgotten. Hostile bytes are forwarded like any radio would and never crash the relay.
 
+Bounded: at most ``max_clients`` registered addresses (a datagram from one more address is dropped,
+``dropped_clients``) and at most ``max_queue`` deliveries waiting (more are dropped,
+``dropped_queue``). Drops are counted in :meth:`PeerRadio.stats` and logged on stderr (at most
+one line a second).
+
 CLI: ``python -m sitl.peer_radio --port 14600 --loss 0.1 --latency-ms 50 --range-m 2000``
 (``add_arguments`` / ``run`` let ``orbit radio`` reuse it).
 """
@@ -50,13 +55,20 @@ class PeerRadio:
     def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 0), range_m: float | None = None,
                  loss: float = 0.0, latency_s: float = 0.0, seed: int = 1,
                  position_of: Callable[[int], tuple[float, float] | None] | None = None,
-                 client_timeout_s: float = 60.0):
+                 client_timeout_s: float = 60.0, max_clients: int = 64, max_queue: int = 10_000):
         if not (isinstance(loss, (int, float)) and 0.0 <= loss <= 1.0):
             raise ValueError(f"loss must lie in [0, 1], got {loss!r}")
         if not (isinstance(latency_s, (int, float)) and math.isfinite(latency_s) and latency_s >= 0.0):
             raise ValueError(f"latency_s must be >= 0, got {latency_s!r}")
         if range_m is not None and not (math.isfinite(range_m) and range_m > 0.0):
             raise ValueError(f"range_m must be > 0 or None, got {range_m!r}")
+        if not (isinstance(max_clients, int) and max_clients >= 1):
+            raise ValueError(f"max_clients must be an integer >= 1, got {max_clients!r}")
+        if not (isinstance(max_queue, int) and max_queue >= 1):
+            raise ValueError(f"max_queue must be an integer >= 1, got {max_queue!r}")
+        self.max_clients = max_clients
+        self.max_queue = max_queue
+        self._last_drop_log = -1e9
         self.range_m = range_m
         self.loss = float(loss)
         self.latency_s = float(latency_s)
@@ -76,7 +88,8 @@ class PeerRadio:
         self._queue: list[tuple[float, int, tuple[str, int], bytes]] = []
         self._n = 0
         self._lock = threading.Lock()
-        self._counters = dict(received=0, forwarded=0, dropped_loss=0, dropped_range=0, unparsed=0, send_errors=0)
+        self._counters = dict(received=0, forwarded=0, dropped_loss=0, dropped_range=0, unparsed=0, send_errors=0,
+                              dropped_clients=0, dropped_queue=0)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -112,10 +125,12 @@ class PeerRadio:
         self.stop()
 
     def stats(self) -> dict[str, int]:
-        """received, forwarded (deliveries), dropped_loss, dropped_range, unparsed, send_errors, clients."""
+        """received, forwarded (deliveries), dropped_loss, dropped_range, unparsed, send_errors,
+        dropped_clients, dropped_queue, clients, queued."""
         with self._lock:
             out = dict(self._counters)
             out["clients"] = len(self._clients)
+            out["queued"] = len(self._queue)
         return out
 
     def clients(self) -> dict[tuple[str, int], int | None]:
@@ -156,9 +171,17 @@ class PeerRadio:
                     self._counters["unparsed"] += 1
 
     def _handle(self, data: bytes, addr: tuple[str, int], now: float) -> None:
-        sysid = self._learn(data)
         with self._lock:
             old = self._clients.get(addr)
+            if old is None:
+                for a in [a for a, (_, t) in self._clients.items() if now - t > self.client_timeout_s]:
+                    del self._clients[a]
+                if len(self._clients) >= self.max_clients:
+                    self._counters["dropped_clients"] += 1
+                    self._log_drop(now)
+                    return
+        sysid = self._learn(data)
+        with self._lock:
             self._clients[addr] = (sysid if sysid is not None else (old[0] if old else None), now)
             for a in [a for a, (_, t) in self._clients.items() if now - t > self.client_timeout_s]:
                 del self._clients[a]
@@ -178,8 +201,20 @@ class PeerRadio:
                 if self.loss > 0.0 and self._rng.random() < self.loss:
                     self._counters["dropped_loss"] += 1
                     continue
+                if len(self._queue) >= self.max_queue:
+                    self._counters["dropped_queue"] += 1
+                    self._log_drop(now)
+                    continue
                 self._n += 1
                 heapq.heappush(self._queue, (now + self.latency_s, self._n, dst, data))
+
+    def _log_drop(self, now: float) -> None:
+        """One stderr line a second at most (lock held)."""
+        if now - self._last_drop_log >= 1.0:
+            self._last_drop_log = now
+            c = self._counters
+            print(f"peer-radio: dropping: {c['dropped_clients']} datagrams from clients beyond {self.max_clients}, "
+                  f"{c['dropped_queue']} deliveries beyond a queue of {self.max_queue}", file=sys.stderr, flush=True)
 
     def _learn(self, data: bytes) -> int | None:
         """The sysid of the first valid MAVLink message in ``data``; records positions seen."""
@@ -241,6 +276,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--latency-ms", type=float, default=0.0, help="delay of every delivery, ms")
     parser.add_argument("--range-m", type=float, default=None, help="drop deliveries between UAVs farther apart, m")
     parser.add_argument("--seed", type=int, default=1, help="loss RNG seed (repeatable runs)")
+    parser.add_argument("--max-clients", type=int, default=64, help="most registered clients (default 64)")
+    parser.add_argument("--max-queue", type=int, default=10_000, help="most deliveries waiting (default 10000)")
     parser.add_argument("--stats-interval-s", type=float, default=10.0, help="print counters this often (0 = never)")
     parser.add_argument("--duration-s", type=float, default=None, help="stop after this long (default: until Ctrl-C)")
     return parser
@@ -249,7 +286,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     try:
         radio = PeerRadio(bind=(args.host, args.port), range_m=args.range_m, loss=args.loss,
-                          latency_s=args.latency_ms / 1000.0, seed=args.seed)
+                          latency_s=args.latency_ms / 1000.0, seed=args.seed, max_clients=args.max_clients,
+                          max_queue=args.max_queue)
     except (ValueError, OSError) as exc:
         print(f"peer-radio: {exc}", file=sys.stderr)
         return 2

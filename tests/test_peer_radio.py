@@ -229,7 +229,36 @@ def test_that_hostile_bytes_never_crash_the_relay():
             raw.close()
 
 
-@pytest.mark.parametrize("kw", [dict(loss=-0.1), dict(loss=1.5), dict(latency_s=-1.0), dict(range_m=0.0)])
+def test_that_clients_beyond_the_limit_are_dropped_counted_and_logged(capfd):
+    with PeerRadio(max_clients=3) as radio:
+        socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(5)]
+        try:
+            for s in socks:
+                s.bind(("127.0.0.1", 0))
+                s.sendto(b"", radio.address)
+            assert wait_for(lambda: radio.stats()["dropped_clients"] == 2)
+            # Assert: the first three are served, the two latecomers are not
+            assert set(radio.clients()) == {s.getsockname() for s in socks[:3]}
+            assert "beyond 3" in capfd.readouterr().err
+        finally:
+            for s in socks:
+                s.close()
+
+
+def test_that_deliveries_beyond_the_queue_limit_are_dropped_and_counted():
+    with PeerRadio(latency_s=30.0, max_queue=50) as radio:
+        a, b = PeerBus(2, make_transport(radio.uri)), PeerBus(1, make_transport(radio.uri))
+        assert wait_for(lambda: radio.stats()["clients"] == 2)
+        for k in range(200):
+            a.publish(time_s=k * 0.2, force=True, **state())   # one ORBIT datagram each, one receiver
+        assert wait_for(lambda: radio.stats()["received"] == 200)
+        st = radio.stats()
+        assert st["queued"] == 50 and st["dropped_queue"] == 150
+        a.close(), b.close()
+
+
+@pytest.mark.parametrize("kw", [dict(loss=-0.1), dict(loss=1.5), dict(latency_s=-1.0), dict(range_m=0.0),
+                                dict(max_clients=0), dict(max_queue=0)])
 def test_that_bad_radio_settings_are_refused(kw):
     with pytest.raises(ValueError):
         PeerRadio(**kw)

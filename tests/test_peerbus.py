@@ -71,7 +71,7 @@ def orbit_frame(sysid=2, comp=COMPONENT_ID, seq=0, version=ORBIT_FORMAT_VERSION,
 
 def receiver(**kw):
     t = ScriptedTransport()
-    if "signing_key" in kw:
+    if "signing_key" in kw and "signing_clock" not in kw:
         kw.setdefault("signing_timestamp", 10_000_000_000)  # our signing clock, same epoch as orbit_frame's
     return PeerBus(1, t, **kw), t
 
@@ -257,13 +257,74 @@ def test_that_a_replayed_signed_message_is_ignored():
     assert bus.peers(0.0)[0].x_m == 1.0
 
 
-def test_that_a_new_signed_stream_far_behind_our_signing_clock_is_refused_as_a_replay():
+def test_that_a_signed_frame_older_than_the_window_is_refused_as_a_replay_even_on_a_new_stream():
     bus, t = receiver(signing_key=KEY, signing_timestamp=10_000_000_000)
-    t.inbox.append(orbit_frame(key=KEY, timestamp=10_000_000_000 - 6_000_001))  # > 60 s old
-    t.inbox.append(orbit_frame(sysid=3, key=KEY, timestamp=10_000_000_000 - 5_000_000))  # 50 s: accepted
+    t.inbox.append(orbit_frame(key=KEY, timestamp=10_000_000_000 - 500_000))          # 5 s old
+    t.inbox.append(orbit_frame(sysid=3, key=KEY, timestamp=10_000_000_000 - 100_000))  # 1 s old: latency
     bus.poll(0.0)
     assert bus.rejections() == {"replayed": 1}
     assert [p.uav_id for p in bus.peers(0.0)] == [3]
+
+
+class Clock:
+    """An injectable signing clock (10 us units since 2015-01-01), advanced by the test."""
+
+    def __init__(self, t: int = 30_000_000_000):
+        self.t = t
+
+    def __call__(self) -> int:
+        return self.t
+
+    def advance_s(self, s: float) -> None:
+        self.t += int(s * 100_000)
+
+
+def signing_timestamps(frames: list[bytes]) -> list[int]:
+    return [int.from_bytes(f[-12:-6], "little") for f in frames]
+
+
+def test_that_signing_timestamps_come_from_the_clock_strictly_increasing():
+    # Fixture: a signed sender on an injected clock
+    clock, t = Clock(), ScriptedTransport()
+    bus = PeerBus(2, t, signing_key=KEY, signing_clock=clock)
+    # Test: many frames within one clock tick, then 100 s later
+    for k in range(5):
+        bus.publish(time_s=k * 0.2, force=True, **state())
+    clock.advance_s(100.0)
+    bus.publish(time_s=2.0, force=True, **state())
+    # Assert
+    ts = signing_timestamps(t.outbox)
+    assert all(b > a for a, b in zip(ts, ts[1:]))
+    assert ts[0] >= 30_000_000_000 and ts[-1] >= clock.t
+
+
+def test_that_a_companion_started_long_after_its_peers_accepts_their_frames():
+    # Fixture: a peer has been sending for 70 s when we start
+    clock, hub = Clock(), MemoryHub()
+    a = PeerBus(2, hub.transport(), signing_key=KEY, signing_clock=clock)
+    for k in range(70):
+        a.publish(time_s=float(k), **state())
+        clock.advance_s(1.0)
+    b = PeerBus(1, hub.transport(), signing_key=KEY, signing_clock=clock)
+    # Test
+    a.publish(time_s=70.0, **state())
+    b.poll(0.0)
+    # Assert
+    assert [p.uav_id for p in b.peers(0.0)] == [2] and "replayed" not in b.rejections()
+
+
+def test_that_a_freshly_restarted_receiver_refuses_a_5_s_old_replay():
+    # Fixture: a frame recorded by an attacker, replayed 5 s later to a receiver that just restarted
+    clock, t = Clock(), ScriptedTransport()
+    PeerBus(2, t, signing_key=KEY, signing_clock=clock).publish(time_s=0.0, force=True, **state())
+    recorded = t.outbox[0]
+    clock.advance_s(5.0)
+    bus, rx = receiver(signing_key=KEY, signing_clock=clock)
+    # Test
+    rx.inbox.append(recorded)
+    bus.poll(0.0)
+    # Assert
+    assert bus.peers(0.0) == [] and bus.rejections() == {"replayed": 1}
 
 
 def test_that_a_forged_packet_with_a_huge_timestamp_does_not_lock_out_a_genuine_peer():
@@ -318,6 +379,33 @@ def test_that_duplicate_and_out_of_order_messages_are_ignored():
     s = bus.stats(0.0)[2]
     assert (s.received, s.duplicates, s.out_of_order) == (1, 1, 1)
     assert bus.peers(0.0)[0].x_m == 4.0
+
+
+def test_that_an_unsigned_spoofer_jumping_the_sequence_number_never_locks_the_genuine_peer_out():
+    # Fixture: the genuine peer at 5 Hz for 55 s; a spoofer under its sysid once a second, seq + 2**23 - 1 (the largest forward step)
+    bus, t = receiver()
+    accepted = []
+    for k in range(275):
+        t.inbox.append(orbit_frame(seq=k, x_m=float(k)))
+        if k % 5 == 2:
+            t.inbox.append(orbit_frame(seq=(k + (1 << 23) - 1) % SEQ_MODULO, x_m=-999.0))
+        # Test
+        bus.poll(k * 0.2)
+        accepted.append(bus.peers(k * 0.2)[0].x_m)
+    # Assert: every genuine frame taken, no forged state ever shown
+    assert accepted == [float(k) for k in range(275)]
+    s = bus.stats(55.0)[2]
+    assert s.received == 275 and s.lost == 0
+
+
+def test_that_a_sequence_jump_continued_by_consecutive_frames_becomes_the_stream():
+    bus, t = receiver()
+    t.inbox += [orbit_frame(seq=10, x_m=1.0), orbit_frame(seq=11, x_m=1.0)]
+    bus.poll(0.0)
+    t.inbox += [orbit_frame(seq=5000 + k, x_m=2.0) for k in range(3)]   # e.g. a restart the timeout missed
+    bus.poll(0.2)
+    assert bus.peers(0.2)[0].x_m == 2.0 and bus.stats(0.2)[2].last_seq == 5002
+    assert any(e.kind == "peer_resequenced" for e in bus.drain_events())
 
 
 def test_that_the_sequence_number_wraps_without_counting_losses():
