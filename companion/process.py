@@ -167,10 +167,10 @@ class Companion:
     def refuse(self, why: str) -> None:
         if self.phase is Phase.REFUSED:
             return
+        self._restore_rates()           # before REFUSED ends the loop: the streams get their defaults back
         self.phase = Phase.REFUSED
         self.refusal = why
         self.exit_code = EXIT_FAIL
-        self._restore_rates()
         self.logs.decision(self.t_ap, "refused", self._mode_name(), why)
         self.say("refused: " + why, mavlink.MAV_SEVERITY_ERROR)
         sys.stderr.write(f"orbit companion {self.vid}: refused: {why}\n")
