@@ -12,16 +12,19 @@ A frame is rejected when
 - ``position_jump``: farther from the last accepted position than the airframe can fly in the
   autopilot time between them: ``(v_bound) * dt + gps_slack_m``;
 - ``clock_future``: its clock is ahead of the wall-predicted autopilot clock by more than
-  ``future_slack_s`` (a forged future ``time_boot_ms`` is not adopted, so the next genuine
-  frame does not look like a clock going back);
+  ``FUTURE_SLACK_WALL_S`` of wall time (+ ``future_slack_s``) (a forged future ``time_boot_ms``
+  is not adopted, so the next genuine frame does not look like a clock going back);
 - ``stale``: its clock lags the wall-predicted autopilot clock by more than ``lag_bound_s`` wall
   seconds (telemetry queued while we or the link stalled: not to be commanded from);
-- ``clock_back``: its clock is behind the last accepted one by more than ``future_slack_s``;
+- ``clock_back``: its clock is behind the last accepted one by more than ``BACK_SLACK_S``;
 - ``duplicate``: not newer than the last accepted one (and not a clock going back).
 
-The wall-predicted autopilot clock is ``t_last + rate * (wall - wall_last)``; ``rate`` (autopilot
-seconds per wall second: 1 on an aircraft, the speed-up in a simulator) is estimated from the
-accepted frames (until then the future bound uses ``rate_max`` and the lag check is off).
+The wall-predicted autopilot clock is ``rate * wall + offset``: ``offset`` the median of
+``t - rate * wall`` over the last ``ANCHOR_FRAMES`` accepted frames (so a forged frame taken
+among them does not move it), ``rate`` (autopilot seconds per wall second: 1 on an aircraft, the
+speed-up in a simulator) estimated from the accepted frames' median points every 2 s, each sample
+moving it by at most 10 % (until the first estimate, 0.5 s after the first frame, the future bound
+uses ``rate_max`` against the last frame and the lag check is off).
 
 Recovery: rejected frames that are consistent among themselves (increasing clock, plausible
 steps) and arrive at the autopilot's pace (not a backlog burst) form a *run*; any accepted frame
@@ -33,16 +36,26 @@ genuine stream again after a forged frame slightly ahead had been accepted). A f
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 FAR_LIMIT_M = 100_000.0
 GPS_SLACK_M = 50.0
 SPEED_SLACK_MPS = 10.0
-FUTURE_SLACK_S = 1.0
+#: a frame may be ahead of the wall-predicted autopilot clock by this much wall time (transport jitter)
+FUTURE_SLACK_WALL_S = 0.25
+#: ... plus this much autopilot time (clock granularity); beyond: clock_future
+FUTURE_SLACK_S = 0.05
+#: a frame behind the last accepted one by more than this (autopilot s) is a clock going back, less a duplicate
+BACK_SLACK_S = 1.0
 RATE_MAX = 100.0
 RUN_CONFIRM = 5
 RATE_FIRST_SAMPLE_WALL_S = 0.5
 RATE_SAMPLE_WALL_S = 2.0
+#: accepted frames whose median clock offset anchors the prediction (a forged frame among them moves nothing)
+ANCHOR_FRAMES = 15
+#: after the first estimate, one rate sample moves the estimate by at most this fraction
+RATE_STEP = 0.1
 #: a confirmed run of frames this far (autopilot s) behind the reference is a reboot; less is a
 #: return to the genuine stream after a forged frame slightly ahead had been taken
 REBOOT_MIN_BACK_S = 10.0
@@ -79,16 +92,33 @@ class TelemetryGate:
         self.rate: float | None = None
         self._rate_ref: tuple[float, float] | None = None
         self._run: list[tuple[float, float, float, float]] = []   # (t, wall, x, y)
+        self._pairs: deque[tuple[float, float]] = deque(maxlen=ANCHOR_FRAMES)   # (t, wall) accepted
 
     # ------------------------------------------------------------------ clocks
     def ap_time(self, wall_s: float) -> float | None:
         """The autopilot time predicted for ``wall_s`` (None before the first accepted frame)."""
         if self.t is None:
             return None
-        return self.t + (1.0 if self.rate is None else self.rate) * max(0.0, wall_s - self.wall)
+        p = self._predicted(wall_s)
+        return self.t + max(0.0, wall_s - self.wall) if p is None else p
+
+    def _median_pair(self) -> tuple[float, float]:
+        r = 1.0 if self.rate is None else self.rate
+        ordered = sorted(self._pairs, key=lambda p: p[0] - r * p[1])
+        return ordered[len(ordered) // 2]
+
+    def _predicted(self, wall_s: float) -> float | None:
+        if self.rate is None or not self._pairs:
+            return None
+        t_m, w_m = self._median_pair()
+        return t_m + self.rate * (wall_s - w_m)
 
     def _rate_hi(self) -> float:
-        return self.rate_max if self.rate is None else max(2.0 * self.rate, self.rate + 1.0)
+        """An upper bound of the clock rate (the estimate's error is a few %)."""
+        return self.rate_max if self.rate is None else 1.25 * self.rate
+
+    def _future_slack(self) -> float:
+        return self.future_slack_s + self._rate_hi() * FUTURE_SLACK_WALL_S
 
     # ------------------------------------------------------------------ judge
     def judge(self, t_s: float, x_m: float, y_m: float, wall_s: float) -> Verdict:
@@ -111,14 +141,15 @@ class TelemetryGate:
         dw = max(0.0, wall - w0)
         dt = t - t0
         if dt <= 0.0:
-            if dt < -self.future_slack_s:
+            if dt < -BACK_SLACK_S:
                 return "clock_back", f"autopilot clock {t0:.3f} -> {t:.3f} s"
             return "duplicate", ""
-        ahead = dt - self._rate_hi() * dw
-        if ahead > self.future_slack_s:
-            return "clock_future", f"time_boot_ms {t:.3f} s is {ahead:.1f} s ahead of the autopilot clock"
-        if self.rate is not None:
-            lag_s = (self.rate * dw - dt) / self.rate      # wall seconds behind
+        pred = self._predicted(wall)
+        ahead = dt - self._rate_hi() * dw if pred is None else t - pred
+        if ahead > self._future_slack():
+            return "clock_future", f"time_boot_ms {t:.3f} s is {ahead:.2f} s ahead of the autopilot clock"
+        if pred is not None:
+            lag_s = (pred - t) / self.rate      # wall seconds behind
             if lag_s > self.lag_bound_s:
                 return "stale", f"telemetry {lag_s:.2f} s behind the wall clock (bound {self.lag_bound_s:g} s)"
         jump = math.hypot(x - xy0[0], y - xy0[1])
@@ -129,15 +160,21 @@ class TelemetryGate:
 
     def _accept(self, t, x, y, wall) -> Verdict:
         self._set_ref(t, x, y, wall)
+        self._pairs.append((t, wall))
+        t_m, w_m = self._median_pair()
         if self._rate_ref is None:
-            self._rate_ref = (wall, t)
+            self._rate_ref = (w_m, t_m)
         else:
             w0, t0 = self._rate_ref
-            if wall - w0 >= (RATE_FIRST_SAMPLE_WALL_S if self.rate is None else RATE_SAMPLE_WALL_S):
-                sample = (t - t0) / (wall - w0)
-                if 0.01 <= sample <= self.rate_max:
-                    self.rate = sample if self.rate is None else 0.5 * self.rate + 0.5 * sample
-                self._rate_ref = (wall, t)
+            if w_m - w0 >= (RATE_FIRST_SAMPLE_WALL_S if self.rate is None else RATE_SAMPLE_WALL_S):
+                sample = (t_m - t0) / (w_m - w0)
+                if self.rate is None:
+                    if 0.01 <= sample <= self.rate_max:
+                        self.rate = sample
+                else:
+                    sample = min(max(sample, (1 - RATE_STEP) * self.rate), (1 + RATE_STEP) * self.rate)
+                    self.rate = 0.5 * self.rate + 0.5 * sample
+                self._rate_ref = (w_m, t_m)
         return _ACCEPT
 
     def _set_ref(self, t, x, y, wall) -> None:
@@ -149,7 +186,7 @@ class TelemetryGate:
         if self._run:
             rt, rw, rx, ry = self._run[-1]
             dt = t - rt
-            ok = (0.0 < dt <= self._rate_hi() * max(0.0, wall - rw) + self.future_slack_s
+            ok = (0.0 < dt <= self._rate_hi() * max(0.0, wall - rw) + self._future_slack()
                   and math.hypot(x - rx, y - ry) <= self.v_bound_mps * dt + self.gps_slack_m)
             if not ok:
                 self._run.clear()
@@ -162,6 +199,8 @@ class TelemetryGate:
                 back = t < self.t - REBOOT_MIN_BACK_S
                 n = len(self._run)
                 self._set_ref(t, x, y, wall)
+                self._pairs.clear()
+                self._pairs.append((t, wall))
                 if back:
                     self.rate, self._rate_ref = None, (wall, t)
                     return Verdict("reboot", reason, f"{n} consecutive frames on a new clock: {detail}")

@@ -64,7 +64,7 @@ SIGNING_WINDOW_S = 3.0
 _SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01T00:00:00Z
 #: an unsigned peer's sequence number may jump forward at most this much and still be taken at once;
 #: a bigger jump (or a step back) becomes the reference only after CANDIDATE_CONFIRM consecutive
-#: frames continue it with nothing from the current stream in between
+#: frames continue it while the current stream has been silent for half the timeout
 MAX_SEQ_STEP = 256
 CANDIDATE_CONFIRM = 3
 _IFLAG_SIGNED = 0x01
@@ -857,7 +857,7 @@ class PeerBus:
                         self._count("out_of_order")
                     else:
                         self._count("seq_jump")
-                    if not self._candidate(peer, m):
+                    if not self._candidate(peer, m, now_s - peer.received_at_s >= self.timeout_s / 2):
                         return None
                     self._events.append(PeerEvent("peer_resequenced", m.uav_id, now_s,
                                                   f"seq {peer.last.seq} -> {m.seq}: {CANDIDATE_CONFIRM} consecutive "
@@ -881,15 +881,17 @@ class PeerBus:
             peer.global_position = gp
 
     @staticmethod
-    def _candidate(peer: _Peer, m: OrbitMessage) -> bool:
-        """Track a sequence jump; True once CANDIDATE_CONFIRM consecutive frames continue it."""
+    def _candidate(peer: _Peer, m: OrbitMessage, old_silent: bool) -> bool:
+        """Track a sequence jump; True once CANDIDATE_CONFIRM consecutive frames continue it and the
+        current stream has been silent for half the timeout (so replays and forgeries never roll back
+        or take over a live stream; a restart is taken before the timeout would)."""
         c = peer.candidate
         if c is not None and 0 < (m.seq - c.seq) % SEQ_MODULO <= MAX_SEQ_STEP:
             peer.candidate_n += 1
         else:
             peer.candidate_n = 1
         peer.candidate = m
-        return peer.candidate_n >= CANDIDATE_CONFIRM
+        return peer.candidate_n >= CANDIDATE_CONFIRM and old_silent
 
     def _expire(self, now_s: float) -> None:
         for p in self._peers.values():

@@ -152,6 +152,7 @@ class Companion:
         self.last_step_wall: float | None = None
         self.drop_batch = False
         self.stalls = 0
+        self.positions_accepted = 0
         self.rates_requested = False
         self.logs.decision(None, "start", None, f"companion {self.vid} on {autopilot_uri}, peers {uri}",
                            engage=engage)
@@ -505,6 +506,7 @@ class Companion:
             return
         if v.action == "resync":
             self.logs.decision(t, "telemetry_resync", self._mode_name(), f"{v.reason}: {v.detail}")
+        self.positions_accepted += 1
         self.t_ap = t
         self.gpi, self.gpi_wall = m, now
         self.last_tel_wall = now
@@ -514,11 +516,10 @@ class Companion:
             self.say("link restored")
         if self.phase is not Phase.ENGAGED:
             return
+        if self.gate.rate is None:
+            return   # the autopilot clock's rate is not known yet (0.5 s of telemetry): no staleness check, no tick
         if self.last_tick_t is not None and t - self.last_tick_t < 0.9 / self.cfg.guidance.rate_hz:
             return
-        if self.mode_filter.pending and self.ap_mode == GUIDED:
-            self.rejected["tick_mode_unconfirmed"] = self.rejected.get("tick_mode_unconfirmed", 0) + 1
-            return   # the last heartbeat said another mode: no setpoint until the next one settles it
         self.last_tick_t = t
         self.tick(m, t, now)
 
@@ -596,7 +597,7 @@ class Companion:
                 "process_cpu_per_tick_ms": round(1e3 * cpu / self.ticks, 3) if self.ticks else None,
                 "rx_frames": self.link.rx_frames, "bad_frames": self.link.bad_frames, "tx_frames": self.link.tx_frames,
                 "link_rejections": dict(getattr(self.link, "rejected", {})), "intake_rejections": dict(self.rejected),
-                "stalls": self.stalls,
+                "stalls": self.stalls, "positions_accepted": self.positions_accepted,
                 "peer_rejections": self.bus.rejections(), "peers_sent": self.bus.sent,
                 "t_engaged_s": self.engaged_at, "t_last_s": self.t_ap}
 

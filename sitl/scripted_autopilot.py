@@ -57,6 +57,7 @@ class ScriptedAutopilot:
         self.client: tuple[str, int] | None = None
         self.received: list[tuple[float, float, object]] = []
         self.positions_sent = 0
+        self.genuine_t_ms: list[int] = []     # time_boot_ms of every genuine GLOBAL_POSITION_INT sent
         self.lock = threading.Lock()
         self.wall0 = time.monotonic()
         self.t_offset_s = 0.0          # added to the clock (a reboot sets it so the clock restarts)
@@ -165,7 +166,9 @@ class ScriptedAutopilot:
                 if self.telemetry:
                     if self.junk is not None:
                         self._send(self.junk)
-                    self._send(self.position_frame())
+                    t = self.t_s()
+                    self._send(self.position_frame(t))
+                    self.genuine_t_ms.append(int(t * 1000) & 0xFFFFFFFF)
                     self.positions_sent += 1
                     self._send(self.attitude_frame())
 

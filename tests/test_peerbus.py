@@ -402,9 +402,12 @@ def test_that_a_sequence_jump_continued_by_consecutive_frames_becomes_the_stream
     bus, t = receiver()
     t.inbox += [orbit_frame(seq=10, x_m=1.0), orbit_frame(seq=11, x_m=1.0)]
     bus.poll(0.0)
-    t.inbox += [orbit_frame(seq=5000 + k, x_m=2.0) for k in range(3)]   # e.g. a restart the timeout missed
+    t.inbox += [orbit_frame(seq=5000 + k, x_m=2.0) for k in range(2)]   # e.g. a restart, before the timeout
     bus.poll(0.2)
-    assert bus.peers(0.2)[0].x_m == 2.0 and bus.stats(0.2)[2].last_seq == 5002
+    assert bus.peers(0.2)[0].x_m == 1.0                                  # the old stream is still live
+    t.inbox.append(orbit_frame(seq=5002, x_m=2.0))
+    bus.poll(1.0)                                                        # silent 1 s > timeout / 2, < timeout
+    assert bus.peers(1.0)[0].x_m == 2.0 and bus.stats(1.0)[2].last_seq == 5002
     assert any(e.kind == "peer_resequenced" for e in bus.drain_events())
 
 
