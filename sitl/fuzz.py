@@ -323,11 +323,18 @@ def fuzz_relay(n_frames: int = 5000, seed: int = 1, rate_hz: float = 5000.0) -> 
                     rng.choice(hostile).sendto(data, radio.address)
                 except OSError:
                     pass
-                if i % 50 == 49:
+                if i % 10 == 9:
                     b.poll(sim_t)
                     lag = t0 + (i + 1) / rate_hz - time.monotonic()
                     if lag > 0:
                         time.sleep(lag)
+                    # flow control: at most ~30 datagrams in flight (a loopback socket buffer holds ~90),
+                    # so the kernel never drops: this measures what the relay does with hostile bytes,
+                    # not how fast a Python relay is
+                    wait_end = time.monotonic() + 2.0
+                    while radio.stats()["received"] < i + 1 + genuine - 30 and time.monotonic() < wait_end:
+                        time.sleep(0.001)
+                        b.poll(sim_t)
             deadline = time.monotonic() + 3
             while radio.stats()["received"] < n_frames * 0.99 and time.monotonic() < deadline:
                 time.sleep(0.02)
@@ -336,13 +343,14 @@ def fuzz_relay(n_frames: int = 5000, seed: int = 1, rate_hz: float = 5000.0) -> 
             alive = radio._thread is not None and radio._thread.is_alive()
             st = b.stats(sim_t).get(2)
             stats = radio.stats()
+            rej = b.rejections()
         finally:
             for s in hostile:
                 s.close()
             a.close(), b.close()
     return {"path": "peer relay (UDP)", "frames": n_frames, "seed": seed, "wall_s": round(time.monotonic() - t0, 2),
             "crashes": 0 if alive else 1, "genuine_frames": genuine,
-            "genuine_received_by_peer": 0 if st is None else st.received, "relay": stats}
+            "genuine_received_by_peer": 0 if st is None else st.received, "peer_rejections": rej, "relay": stats}
 
 
 __all__ = ["fuzz_autopilot_link", "fuzz_peer_bus", "fuzz_relay", "AutopilotFuzzer"]

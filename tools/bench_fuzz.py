@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
     runs = [fuzz_autopilot_link(a.frames, a.seed, rate_hz=2000.0), fuzz_peer_bus(a.frames, a.seed, signed=True),
-            fuzz_peer_bus(a.frames, a.seed, signed=False), fuzz_relay(a.frames, a.seed)]
+            fuzz_peer_bus(a.frames, a.seed, signed=False), fuzz_relay(a.frames, a.seed, rate_hz=2000.0)]
     print(f"{'path':45s} {'frames':>7s} {'wall s':>7s} {'crashes':>7s}  genuine taken / sent   forged effects   ok")
     ok_all = True
     for r in runs:
