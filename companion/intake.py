@@ -22,13 +22,15 @@ A frame is rejected when
 The wall-predicted autopilot clock is ``rate * wall + offset``: ``offset`` the median of
 ``t - rate * wall`` over the last ``ANCHOR_FRAMES`` accepted frames (so a forged frame taken
 among them does not move it), ``rate`` (autopilot seconds per wall second: 1 on an aircraft, the
-speed-up in a simulator) estimated from the accepted frames' median points every 2 s, each sample
-moving it by at most 10 % (until the first estimate, 0.5 s after the first frame, the future bound
-uses ``rate_max`` against the last frame and the lag check is off).
+speed-up in a simulator, where it varies with the machine's load) estimated from the accepted
+frames' median points every second, each sample moving it by at most 25 % (until the first
+estimate, 0.5 s after the first frame or a resync, the future bound uses ``rate_max`` against the
+last frame and the lag check is off).
 
 Recovery: rejected frames that are consistent among themselves (increasing clock, plausible
-steps) and arrive at the autopilot's pace (not a backlog burst) form a *run*; any accepted frame
-ends it. A run of ``run_confirm`` frames becomes the new reference: ``reboot`` when its clock is
+position steps; for ``stale`` ones also arriving at the autopilot's pace, not as a backlog burst)
+form a *run*; any accepted frame ends it. A resync restarts the rate estimate (a simulator that
+sped up or slowed down). A run of ``run_confirm`` frames becomes the new reference: ``reboot`` when its clock is
 behind by more than ``REBOOT_MIN_BACK_S`` (a genuine autopilot reboot: several consecutive frames
 on a new clock), ``resync`` otherwise (an EKF position reset, an autopilot that paused, or the
 genuine stream again after a forged frame slightly ahead had been accepted). A forged frame among genuine ones never forms a run.
@@ -51,11 +53,13 @@ BACK_SLACK_S = 1.0
 RATE_MAX = 100.0
 RUN_CONFIRM = 5
 RATE_FIRST_SAMPLE_WALL_S = 0.5
-RATE_SAMPLE_WALL_S = 2.0
+RATE_SAMPLE_WALL_S = 1.0
 #: accepted frames whose median clock offset anchors the prediction (a forged frame among them moves nothing)
 ANCHOR_FRAMES = 15
 #: after the first estimate, one rate sample moves the estimate by at most this fraction
-RATE_STEP = 0.1
+RATE_STEP = 0.25
+#: consecutive frames of a run may be at most this far apart (autopilot s)
+RUN_MAX_STEP_S = 10.0
 #: a confirmed run of frames this far (autopilot s) behind the reference is a reboot; less is a
 #: return to the genuine stream after a forged frame slightly ahead had been taken
 REBOOT_MIN_BACK_S = 10.0
@@ -90,6 +94,7 @@ class TelemetryGate:
         self.wall: float | None = None
         self.xy: tuple[float, float] | None = None
         self.rate: float | None = None
+        self.ever_rated = False
         self._rate_ref: tuple[float, float] | None = None
         self._run: list[tuple[float, float, float, float]] = []   # (t, wall, x, y)
         self._pairs: deque[tuple[float, float]] = deque(maxlen=ANCHOR_FRAMES)   # (t, wall) accepted
@@ -171,6 +176,7 @@ class TelemetryGate:
                 if self.rate is None:
                     if 0.01 <= sample <= self.rate_max:
                         self.rate = sample
+                        self.ever_rated = True
                 else:
                     sample = min(max(sample, (1 - RATE_STEP) * self.rate), (1 + RATE_STEP) * self.rate)
                     self.rate = 0.5 * self.rate + 0.5 * sample
@@ -186,7 +192,7 @@ class TelemetryGate:
         if self._run:
             rt, rw, rx, ry = self._run[-1]
             dt = t - rt
-            ok = (0.0 < dt <= self._rate_hi() * max(0.0, wall - rw) + self._future_slack()
+            ok = (0.0 < dt <= RUN_MAX_STEP_S
                   and math.hypot(x - rx, y - ry) <= self.v_bound_mps * dt + self.gps_slack_m)
             if not ok:
                 self._run.clear()
@@ -194,7 +200,8 @@ class TelemetryGate:
         if len(self._run) >= self.run_confirm:
             t_span = self._run[-1][0] - self._run[0][0]
             w_span = self._run[-1][1] - self._run[0][1]
-            paced = w_span >= 0.5 * t_span / self._rate_hi()   # arriving at the autopilot's pace, not a backlog
+            # stale frames must arrive at the autopilot's pace (a backlog arrives in a burst)
+            paced = reason != "stale" or w_span >= 0.5 * t_span / self._rate_hi()
             if paced:
                 back = t < self.t - REBOOT_MIN_BACK_S
                 n = len(self._run)
@@ -204,7 +211,7 @@ class TelemetryGate:
                 if back:
                     self.rate, self._rate_ref = None, (wall, t)
                     return Verdict("reboot", reason, f"{n} consecutive frames on a new clock: {detail}")
-                self._rate_ref = (wall, t)
+                self.rate, self._rate_ref = None, (wall, t)
                 return Verdict("resync", reason, f"{n} consecutive consistent frames: {detail}")
         return Verdict("drop", reason, detail)
 

@@ -516,7 +516,7 @@ class Companion:
             self.say("link restored")
         if self.phase is not Phase.ENGAGED:
             return
-        if self.gate.rate is None:
+        if not self.gate.ever_rated:
             return   # the autopilot clock's rate is not known yet (0.5 s of telemetry): no staleness check, no tick
         if self.last_tick_t is not None and t - self.last_tick_t < 0.9 / self.cfg.guidance.rate_hz:
             return
