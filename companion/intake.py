@@ -217,7 +217,7 @@ class TelemetryGate:
 
 
 class ModeFilter:
-    """A new autopilot mode counts once it persists: seen in 2 consecutive heartbeats (no heartbeat
+    """A new autopilot mode (the companion filters (custom_mode, armed)) counts once it persists: seen in 2 consecutive heartbeats (no heartbeat
     of the believed mode between) at least ``confirm_s`` of autopilot time apart."""
 
     def __init__(self, confirm_s: float):
