@@ -195,18 +195,19 @@ def test_that_rates_set_after_the_checks_are_restored_on_a_later_refusal(tmp_pat
     with ScriptedAutopilot(mode=LOITER) as ap:
         run = Running(ap, tmp_path / "log")
         assert wait_until(lambda: run.comp.phase is Phase.STANDBY, 10.0)
+        n = len(run.comp._rates())
         params_done = max(w for w, _, _ in ap.received_of("PARAM_REQUEST_READ"))
         assert wait_until(lambda: len([m for _, _, m in ap.received_of("COMMAND_LONG")
-                                       if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL]) >= 4, 5.0)
+                                       if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL]) >= n, 5.0)
         run.comp.refuse("test: refusing after the checks")
         assert wait_until(lambda: len([m for _, _, m in ap.received_of("COMMAND_LONG")
-                                       if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL]) >= 8, 5.0)
+                                       if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL]) >= 2 * n, 5.0)
         run.th.join(5)
         sets = [(w, m) for w, _, m in ap.received_of("COMMAND_LONG") if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL]
-    first = [m for _, m in sets[:4]]
+    first = [m for _, m in sets[:n]]
     assert all(m.param2 > 0 for m in first)
     assert min(w for w, _ in sets) >= params_done           # set once every parameter had been asked for
-    restored = [m for _, m in sets[4:]]
+    restored = [m for _, m in sets[n:]]
     assert sorted(int(m.param1) for m in restored) == sorted(int(m.param1) for m in first)
     assert all(m.param2 == 0 for m in restored)             # 0 = the stream's default rate
 
