@@ -331,8 +331,14 @@ def fuzz_relay(n_frames: int = 5000, seed: int = 1, rate_hz: float = 5000.0) -> 
                     # flow control: at most ~30 datagrams in flight (a loopback socket buffer holds ~90),
                     # so the kernel never drops: this measures what the relay does with hostile bytes,
                     # not how fast a Python relay is
-                    wait_end = time.monotonic() + 2.0
-                    while radio.stats()["received"] < i + 1 + genuine - 30 and time.monotonic() < wait_end:
+                    # (a datagram the kernel dropped anyway never arrives: stop waiting once nothing moves)
+                    last, idle_until = -1, time.monotonic() + 0.05
+                    while time.monotonic() < idle_until:
+                        got = radio.stats()["received"]
+                        if got >= i + 1 + genuine - 30:
+                            break
+                        if got != last:
+                            last, idle_until = got, time.monotonic() + 0.05
                         time.sleep(0.001)
                         b.poll(sim_t)
             deadline = time.monotonic() + 3
