@@ -29,8 +29,10 @@ last frame and the lag check is off).
 
 Recovery: rejected frames that are consistent among themselves (increasing clock, plausible
 position steps; for ``stale`` ones also arriving at the autopilot's pace, not as a backlog burst)
-form a *run*; any accepted frame ends it. A resync restarts the rate estimate (a simulator that
-sped up or slowed down). A run of ``run_confirm`` frames becomes the new reference: ``reboot`` when its clock is
+form a *run*; any accepted frame ends it, and a frame that does not continue it is skipped (it
+starts a new run only once the run is 0.3 s old). A resync restarts the rate estimate (a simulator that
+sped up or slowed down). A run of ``run_confirm`` frames lasting at least ``RUN_MIN_WALL_S`` (0.5 s) becomes the new
+reference: ``reboot`` when its clock is
 behind by more than ``REBOOT_MIN_BACK_S`` (a genuine autopilot reboot: several consecutive frames
 on a new clock), ``resync`` otherwise (an EKF position reset, an autopilot that paused, or the
 genuine stream again after a forged frame slightly ahead had been accepted). A forged frame among genuine ones never forms a run.
@@ -60,6 +62,12 @@ ANCHOR_FRAMES = 15
 RATE_STEP = 0.25
 #: consecutive frames of a run may be at most this far apart (autopilot s)
 RUN_MAX_STEP_S = 10.0
+#: a run must last this long (wall s) with nothing accepted meanwhile: a genuine stream accepted
+#: in between (10 Hz) ends a forger's run however many frames the forger packs into it
+RUN_MIN_WALL_S = 0.5
+#: a frame that does not continue the run starts a new one only once the run is this old (wall s),
+#: so interleaved forged frames do not keep breaking a genuine run
+RUN_RESTART_WALL_S = 0.3
 #: a confirmed run of frames this far (autopilot s) behind the reference is a reboot; less is a
 #: return to the genuine stream after a forged frame slightly ahead had been taken
 REBOOT_MIN_BACK_S = 10.0
@@ -195,13 +203,15 @@ class TelemetryGate:
             ok = (0.0 < dt <= RUN_MAX_STEP_S
                   and math.hypot(x - rx, y - ry) <= self.v_bound_mps * dt + self.gps_slack_m)
             if not ok:
+                if wall - rw < RUN_RESTART_WALL_S:
+                    return Verdict("drop", reason, detail)   # not this run's: skipped, the run goes on
                 self._run.clear()
         self._run.append((t, wall, x, y))
         if len(self._run) >= self.run_confirm:
             t_span = self._run[-1][0] - self._run[0][0]
             w_span = self._run[-1][1] - self._run[0][1]
             # stale frames must arrive at the autopilot's pace (a backlog arrives in a burst)
-            paced = reason != "stale" or w_span >= 0.5 * t_span / self._rate_hi()
+            paced = w_span >= RUN_MIN_WALL_S and (reason != "stale" or w_span >= 0.5 * t_span / self._rate_hi())
             if paced:
                 back = t < self.t - REBOOT_MIN_BACK_S
                 n = len(self._run)
