@@ -132,17 +132,23 @@ class Swarm:
     def __init__(self, scenario: Scenario, out_dir: str | Path, speedup: float = DEFAULT_SPEEDUP,
                  companion_ids: list[int] | None = None, engage: bool = True, guidance: dict | None = None,
                  sitl_kwargs: dict | None = None, radio_args: list[str] | None = None,
-                 autopilot_uri_of=None, sample_s: float = 0.5):
-        from sitl.jsbsim.server import SitlServer
+                 autopilot_uri_of=None, sample_s: float = 0.5, backend=None):
         self.scenario = scenario
         self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         n = len(scenario.uavs)
-        self.base_port = free_port_block(n)
         self.radio_port = free_udp_port()
-        self.sitl = SitlServer(scenario, speedup=speedup, base_port=self.base_port, out_dir=self.out,
-                               sample_s=sample_s, **(sitl_kwargs or {}))
-        uris = {u.id: f"udpout:127.0.0.1:{self.base_port + 10 * i}" for i, u in enumerate(scenario.uavs)}
+        if backend is not None:
+            # another SITL (sitl.ardupilot.swarm.ArduPlaneSwarm): same monitoring API, its own links
+            self.base_port = None
+            self.sitl = backend(scenario, self.out, speedup, sample_s)
+            uris = dict(self.sitl.autopilot_uris)
+        else:
+            from sitl.jsbsim.server import SitlServer
+            self.base_port = free_port_block(n)
+            self.sitl = SitlServer(scenario, speedup=speedup, base_port=self.base_port, out_dir=self.out,
+                                   sample_s=sample_s, **(sitl_kwargs or {}))
+            uris = {u.id: f"udpout:127.0.0.1:{self.base_port + 10 * i}" for i, u in enumerate(scenario.uavs)}
         if autopilot_uri_of:
             uris.update({k: v for k, v in autopilot_uri_of(self).items()})
         self.autopilot_uris = uris
@@ -160,11 +166,13 @@ class Swarm:
         return self.out / f"uav{uav_id}"
 
     def start(self) -> "Swarm":
+        from sitl.ardupilot.launcher import die_with_parent
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         rlog = open(self.out / "radio.log", "w")
         self._logs.append(rlog)
         self.radio = subprocess.Popen([sys.executable, "-m", "sitl.peer_radio", "--port", str(self.radio_port),
-                                       *self.radio_args], stdout=rlog, stderr=subprocess.STDOUT, env=env)
+                                       *self.radio_args], stdout=rlog, stderr=subprocess.STDOUT, env=env,
+                                      preexec_fn=die_with_parent)
         self.sitl.build()                 # binds every endpoint: the companions' first packets queue there
         for uid in self.companion_ids:
             self.start_companion(uid)
@@ -190,7 +198,8 @@ class Swarm:
         cmd = [sys.executable, "-m", "companion.process", "--config", str(self.swarm_file), "--id", str(uid),
                "--autopilot", self.autopilot_uris[uid], "--log-dir", str(d), *(["--engage"] if self.engage else []),
                *(extra or [])]
-        p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        from sitl.ardupilot.launcher import die_with_parent    # no orphan companion if the demo is killed
+        p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, preexec_fn=die_with_parent)
         self.procs[uid] = p
         return p
 
@@ -307,18 +316,44 @@ def fly(swarm: Swarm, t_max_s: float, settle_s: float | None, progress=None, pol
 # ----------------------------------------------------------------------------- CLI
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    from .argcheck import real
     p.add_argument("scenario", nargs="?", default=None, help="scenario YAML (default: the bundled paper scenario)")
-    p.add_argument("--speedup", type=float, default=DEFAULT_SPEEDUP,
+    p.add_argument("--speedup", type=real(0, 100, lo_open=True, example=f"{DEFAULT_SPEEDUP:g}"), default=DEFAULT_SPEEDUP,
                    help=f"sim seconds per wall second (default {DEFAULT_SPEEDUP:g}: every companion keeps its "
                         "guidance rate on a 2-core machine with 10 UAVs)")
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
-    p.add_argument("--scale", type=float, default=None,
+    p.add_argument("--scale", type=real(0, 100, lo_open=True, example="2"), default=None,
                    help="geometric scale k (lengths and speeds x k); default: automatic (paper: 2)")
-    p.add_argument("--t-max-s", type=float, default=None, help="stop after this much sim time (default: the scenario's)")
-    p.add_argument("--settle-s", type=float, default=60.0, help="stop this long after all are ON_CIRCLE (default 60)")
+    p.add_argument("--t-max-s", type=real(0, 1e6, lo_open=True, example="4000"), default=None, help="stop after this much sim time (default: the scenario's)")
+    p.add_argument("--settle-s", type=real(0, 1e6, example="60"), default=60.0, help="stop this long after all are ON_CIRCLE (default 60)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--autopilot", choices=("imitation", "arduplane"), default="imitation",
+                   help="imitation: the JSBSim stand-in (default); arduplane: real ArduPlane SITL (sitl/ardupilot)")
+    p.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
+    p.add_argument("--fdm", choices=("jsbsim", "plane"), default="jsbsim",
+                   help="with --autopilot arduplane: our JSBSim airframe (default) or ArduPilot's builtin plane")
     return p
+
+
+#: what one core carries in the demo: companions x speedup (10 UAVs at 8x on 2 cores keep their rate)
+DEMO_LOAD_PER_CORE = 40.0
+#: companion processes per core before memory and scheduling, not the law, limit the demo
+DEMO_UAVS_PER_CORE = 15
+
+
+def check_machine(n_uavs: int, speedup: float) -> None:
+    """Refuse a demo this machine can't fly at its guidance rate (one Python process per UAV)."""
+    import os
+    cores = os.cpu_count() or 1
+    if n_uavs > DEMO_UAVS_PER_CORE * cores:
+        raise ConfigError("uavs", f"{n_uavs} UAVs need {n_uavs} companion processes; this machine has {cores} cores "
+                          f"(at most {DEMO_UAVS_PER_CORE * cores} here)",
+                          "fly fewer UAVs in the demo, or use orbit simulate for large swarms")
+    if n_uavs * speedup > DEMO_LOAD_PER_CORE * cores:
+        ok = DEMO_LOAD_PER_CORE * cores / n_uavs
+        raise ConfigError("--speedup", f"{n_uavs} UAVs at {speedup:g}x is more than {cores} cores keep at the guidance "
+                          f"rate", f"use --speedup {max(0.5, math.floor(ok * 2) / 2):g} or less")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -338,33 +373,52 @@ def run(args: argparse.Namespace) -> int:
     if a.v_min_mps < 12.0 or a.v_max_mps > 25.0:
         raise ConfigError("airframe", f"[v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}] m/s (after scale {k:g}) "
                           "is outside the SITL airframe's 12..25 m/s", "use --scale so the speeds fit 12..25 m/s")
-    out = Path(args.out)
+    from .argcheck import out_dir
+    from .scenario import check_starts
+    warnings = check_starts(sc0)
+    check_machine(len(sc.uavs), args.speedup)
+    backend = None
+    if getattr(args, "autopilot", "imitation") == "arduplane":
+        from sitl.ardupilot.swarm import backend_factory
+        backend = backend_factory(args.arduplane, args.fdm)   # ConfigError for a missing/bad binary
+    out = out_dir(args.out, "--out")
     t_max = args.t_max_s or sc.sim.t_max_s
-    console = Console(stderr=True)
-    console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on JSBSim, scale k={k:g} "
+    console = Console(stderr=True, soft_wrap=True)   # no wrap at 80 columns when piped
+    flown_on = "JSBSim" if backend is None else f"real ArduPlane SITL ({args.fdm} physics)"
+    console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on {flown_on}, scale k={k:g} "
                   f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m at "
                   f"{sc.params.coordination.nominal_turn_fraction:g} omega_max), "
                   f"speedup {args.speedup:g}, out {out}/")
-    last_print = [0.0]
+    for w in warnings:
+        console.print(f"[yellow]warning[/]: {w}")
+    from .progress import Progress
+    prog = Progress("demo", t_max, disable=args.quiet, every_s=5.0)
 
     def progress(t, st, best):
-        if args.quiet or time.monotonic() - last_print[0] < 2.0:
-            return
-        last_print[0] = time.monotonic()
         counts = {}
-        for s in st.values():
-            counts[s or "-"] = counts.get(s or "-", 0) + 1
-        txt = "  ".join(f"{k_}:{n}" for k_, n in sorted(counts.items()))
-        console.print(f"t={t:7.1f} s  {txt}  min sep {best[0]:.1f} m (UAVs {best[1][0]},{best[1][1]})")
+        for s_ in st.values():
+            counts[s_ or "-"] = counts.get(s_ or "-", 0) + 1
+        short = {"INITIAL_LOITER": "IL", "CRUISE": "CR", "COLLISION_AVOIDANCE": "CA", "FINAL_APPROACH": "FA",
+                 "ON_CIRCLE": "ON"}
+        txt = " ".join(f"{short.get(k_, k_)}:{n}" for k_, n in sorted(counts.items()))
+        prog.update(t, f"{txt} sep {best[0]:.0f} m")
 
+    if backend is not None:
+        console.print(f"on real ArduPlane SITL, physics {args.fdm}: takeoff first, t = 0 at the handover")
     interrupted = False
-    swarm = Swarm(sc, out, speedup=args.speedup)
+    swarm = Swarm(sc, out, speedup=args.speedup, backend=backend)
     try:
         swarm.start()
-        res = fly(swarm, t_max, args.settle_s, progress)
+        with prog:
+            res = fly(swarm, t_max, args.settle_s, progress)
     except KeyboardInterrupt:
         interrupted = True
         res = None
+    except RuntimeError as exc:    # the ArduPlane harness could not bring the swarm up
+        if backend is None:
+            raise
+        sys.stderr.write(f"orbit demo: error: {exc}\n")
+        return EXIT_FAIL
     finally:
         rtf = swarm.sitl.achieved_speedup
         swarm.stop()
@@ -384,7 +438,7 @@ def run(args: argparse.Namespace) -> int:
     summary["run"]["truth_samples_course_rate_over_1p1_omega_max"] = sum(
         1 for r in rows if r[7] and abs(r[6]) > 1.1 * w_max)
     summary["run"]["scenario"] = sc.name
-    summary["run"]["source"] = "jsbsim+companions"
+    summary["run"]["source"] = "jsbsim+companions" if backend is None else f"arduplane-{args.fdm}+companions"
     summary["run"]["scale_k"] = k
     summary["run"]["speedup_requested"] = args.speedup
     summary["run"]["speedup_achieved"] = round(rtf, 2)
