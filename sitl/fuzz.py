@@ -306,7 +306,7 @@ def fuzz_relay(n_frames: int = 5000, seed: int = 1, rate_hz: float = 5000.0) -> 
             s.bind(("127.0.0.1", 0))
         genuine_frames: list[bytes] = []
         enc = mav.MAVLink(None, srcSystem=2, srcComponent=191)
-        genuine, sim_t = 0, 0.0
+        genuine, sim_t, nonempty = 0, 0.0, 0
         try:
             deadline = time.monotonic() + 5
             while radio.stats()["clients"] < 2 and time.monotonic() < deadline:
@@ -319,6 +319,7 @@ def fuzz_relay(n_frames: int = 5000, seed: int = 1, rate_hz: float = 5000.0) -> 
                     genuine_frames.append(enc.debug_float_array_encode(
                         0, b"ORBIT", 1, orbit_payload(seq=i, **_state())).pack(enc))
                 data = _peer_datagram(rng, genuine_frames[-5:], 2, False)
+                nonempty += bool(data)   # an empty datagram only registers: the relay does not count it
                 try:
                     rng.choice(hostile).sendto(data, radio.address)
                 except OSError:
@@ -335,7 +336,7 @@ def fuzz_relay(n_frames: int = 5000, seed: int = 1, rate_hz: float = 5000.0) -> 
                     last, idle_until = -1, time.monotonic() + 0.05
                     while time.monotonic() < idle_until:
                         got = radio.stats()["received"]
-                        if got >= i + 1 + genuine - 30:
+                        if got >= nonempty + genuine - 30:
                             break
                         if got != last:
                             last, idle_until = got, time.monotonic() + 0.05
