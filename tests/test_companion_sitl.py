@@ -103,6 +103,8 @@ def test_that_three_uavs_fly_onto_the_circle_with_their_companions_and_no_pair_t
         t_stop = s.sitl.t_s
         s.sitl.wait_until(t_stop + 4.0, 30)
         assert all(p.poll() is None for u, p in s.procs.items() if u != 3), "a companion died"
+    t_last3 = max(json.loads(x)["t"] for x in (tmp_path / "uav3" / "inputs.jsonl").read_text().splitlines()
+                  if '"own"' in x)
     rows = read_trajectory(tmp_path / "truth.csv")
     rows = [r for r in rows if r[0] <= res["t_end_s"]]
     summ = summarize(rows, sc.params)
@@ -125,7 +127,9 @@ def test_that_three_uavs_fly_onto_the_circle_with_their_companions_and_no_pair_t
         assert not any(d["event"] == "disengaged" for d in dec)
         drops = [d for d in dec if d["event"] == "peer_dropped" and d.get("peer") == 3]
         assert drops, f"uav{uid} did not drop silent peer 3"
-        assert t_stop < drops[-1]["t"] <= t_stop + 1.5 + 1.0
+        # measured from companion 3's last tick (its last broadcast), not from when the stop returned:
+        # under load the SITL runs on while stop_companion() waits on the wall clock
+        assert t_last3 < drops[-1]["t"] <= t_last3 + 1.5 + 1.0
         inputs = [json.loads(line) for line in (tmp_path / f"uav{uid}" / "inputs.jsonl").read_text().splitlines()]
         ticks = [i for i in inputs if "own" in i]
         assert all(p[0] != 99 for i in ticks for p in i["peers"])
