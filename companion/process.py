@@ -55,6 +55,8 @@ REJECT_LOG_PERIOD_S = 1.0      # wall: each intake rejection reason is logged at
 #: ArduPlane holds the last attitude override 3 s (fixed, no GUID_TIMEOUT on Plane), then loiters the
 #: guided point: the fallback circle is planned for where the aircraft will be then (3 s plus half a refresh)
 FALLBACK_LOOKAHEAD_S = 3.5
+#: autopilot time after the last setpoint when ArduPlane's own fallback has taken over
+OVERRIDE_LAPSE_S = 3.0
 #: the fallback circle is re-sent once its centre moved this fraction of R_l (at most once a second)
 REPOSITION_MOVE_FRACTION = 0.1
 #: engage only an aircraft in the air: armed, and EXTENDED_SYS_STATE says IN_AIR or, when the autopilot
@@ -602,6 +604,14 @@ class Companion:
             return   # the autopilot clock's rate is not known yet (0.5 s of telemetry): no staleness check, no tick
         if self.last_tick_t is not None and t - self.last_tick_t < 0.9 / self.cfg.guidance.rate_hz:
             return
+        if self.last_tick_t is not None and t - self.last_tick_t > OVERRIDE_LAPSE_S:
+            # No setpoint for longer than the autopilot holds its override (a cut too short for the
+            # wall-clock watchdog, e.g. in SITL faster than real time): its fallback flew the aircraft.
+            self.logs.decision(t, "telemetry_gap", self._mode_name(),
+                               f"{t - self.last_tick_t:.1f} s without a tick (> {OVERRIDE_LAPSE_S:g} s override): "
+                               "re-joining through the join protocol")
+            self.say("telemetry gap: re-joining", mavlink.MAV_SEVERITY_WARNING)
+            self.engage("telemetry gap: re-joining")
         self.last_tick_t = t
         self.tick(m, t, now)
 

@@ -301,3 +301,13 @@ def test_that_a_fault_campaign_run_scores_a_30_s_link_cut(tmp_path):
     assert r.stop_commanding_s is not None and r.stop_commanding_s <= 1.0
     assert r.rejoin_s is not None and r.rejoin_s >= 0.0      # held, then re-joined through a fresh law
     assert r.ok
+
+
+def test_that_a_cut_too_short_for_the_watchdog_but_past_the_override_re_joins(tmp_path):
+    # 4 s of sim at 8x is 0.5 s of wall: no link_lost, but ArduPlane's 3 s override lapsed meanwhile
+    from sitl.faults import Fault, run_one
+    r = run_one(3, Fault("link_cut", 4.0, 50.0), str(tmp_path), n=2, speedup=SPEEDUP)
+    assert not r.error, r.error
+    dec = decisions(tmp_path / "uav1")
+    assert any(d["event"] == "telemetry_gap" for d in dec), [d["event"] for d in dec if d["event"] != "command_ack"]
+    assert r.rejoin_s is not None and r.converged and r.min_sep_m >= r.safety_distance_m
