@@ -150,8 +150,8 @@ def test_that_heartbeat_and_telemetry_arrive_with_the_right_types_and_rates(sitl
             s = [x for x in seen[t] if x >= 0]
             return (len(s) - 1) / ((s[-1] - s[0]) / 1000.0)
 
-        assert 3.0 < rate("GLOBAL_POSITION_INT") < 5.0
-        assert 3.0 < rate("ATTITUDE") < 5.0
+        assert 0.7 < rate("GLOBAL_POSITION_INT") < 1.3          # ArduPlane 4.7's 1 Hz unasked (MAV1_POSITION)
+        assert 0.7 < rate("ATTITUDE") < 1.3
         span_s = (seen["GLOBAL_POSITION_INT"][-1] - seen["GLOBAL_POSITION_INT"][0]) / 1000.0
         assert abs(len(seen["HEARTBEAT"]) - span_s) <= 3           # 1 Hz of sim time
         assert 0.7 < rate("SYSTEM_TIME") < 1.3
@@ -244,7 +244,7 @@ def test_that_a_low_roll_limit_parameter_clamps_the_bank(sitl):
             m = c.recv("PARAM_VALUE", timeout=1)
             if m is not None:
                 names.add(m.param_id)
-        for n in ("SYSID_THISMAV", "AIRSPEED_MIN", "AIRSPEED_MAX", "AIRSPEED_CRUISE", "WP_LOITER_RAD",
+        for n in ("MAV_SYSID", "AIRSPEED_MIN", "AIRSPEED_MAX", "AIRSPEED_CRUISE", "WP_LOITER_RAD",
                   "THR_FAILSAFE", "FS_LONG_ACTN", "FENCE_ENABLE", "BATT_CAPACITY"):
             assert n in names or len(names) >= 12
         assert sitl.vehicle(3).ap.params["ROLL_LIMIT_DEG"] == 15.0      # NaN refused
@@ -265,7 +265,7 @@ def test_that_guided_commands_are_refused_outside_guided(sitl):
         lat, lon = int(47.4 * 1e7), int(8.55 * 1e7)
         assert c.command_int(M.MAV_CMD_DO_REPOSITION, 6, -1, 0, 0, 0, lat, lon, 100.0) == M.MAV_RESULT_FAILED
         assert c.command_long(31999) == M.MAV_RESULT_UNSUPPORTED
-        assert c.command_long(M.MAV_CMD_DO_SET_MODE, 1, 99) == M.MAV_RESULT_DENIED
+        assert c.command_long(M.MAV_CMD_DO_SET_MODE, 1, 99) == M.MAV_RESULT_FAILED      # as ArduPlane 4.7
         stream_roll(sitl, c, math.radians(-40), 3.0)
         assert not sitl.truth(4).guided_overridden and sitl.truth(4).mode == "LOITER"
     finally:
@@ -276,7 +276,7 @@ def test_that_speed_and_altitude_changes_are_followed(sitl):
     c = Client(sitl.port_of(4), 4)
     try:
         assert c.set_mode(15) == M.MAV_RESULT_ACCEPTED
-        assert c.command_int(M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, 40.0) == M.MAV_RESULT_DENIED
+        assert c.command_int(M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, 40.0) == M.MAV_RESULT_FAILED  # as ArduPlane 4.7
         assert c.command_int(M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 1, 20.0) == M.MAV_RESULT_DENIED
         assert c.command_int(M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, float("nan")) == M.MAV_RESULT_DENIED
         assert c.command_int(M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, 21.0) == M.MAV_RESULT_ACCEPTED

@@ -37,14 +37,31 @@ class ParamSpec:
     doc: str
 
 
-#: ArduPlane names and units (4.5 names for the airspeed ones)
+#: the GUIDED attitude override lapses after this long without a new target (fixed in ArduPlane 4.7,
+#: no parameter), then ArduPlane loiters the guided point
+GUIDED_TIMEOUT_S = 3.0
+
+#: the MAVLink stream-rate parameters (Hz, 0 = off) and the messages each one drives (ArduPlane 4.7
+#: ``MAVn_*``; this SITL has one channel: ``MAV1_*``). HEARTBEAT is always 1 Hz.
+STREAM_PARAMS: dict[str, tuple[int, ...]] = {
+    "MAV1_EXT_STAT": (1, 24),      # SYS_STATUS, GPS_RAW_INT
+    "MAV1_POSITION": (33,),        # GLOBAL_POSITION_INT
+    "MAV1_EXTRA1": (30,),          # ATTITUDE
+    "MAV1_EXTRA2": (74,),          # VFR_HUD
+    "MAV1_EXTRA3": (2,),           # SYSTEM_TIME
+}
+
+#: old names accepted at start (``--param``), as ArduPilot converts them on upgrade; never served
+PARAM_ALIASES = {"SYSID_THISMAV": "MAV_SYSID"}
+
+#: ArduPlane 4.7 names, units and MAVLink types (as the real one reports them)
 PARAM_SPECS: dict[str, ParamSpec] = {
-    "SYSID_THISMAV": ParamSpec(1, MAV_PARAM_TYPE_INT16, 1, 255, "MAVLink system id (takes effect at restart)"),
+    "MAV_SYSID": ParamSpec(1, MAV_PARAM_TYPE_INT16, 1, 255, "MAVLink system id (takes effect at restart)"),
     "ROLL_LIMIT_DEG": ParamSpec(45, MAV_PARAM_TYPE_REAL32, 0, 90, "max bank, deg"),
     "PTCH_LIM_MAX_DEG": ParamSpec(20, MAV_PARAM_TYPE_REAL32, 0, 90, "max pitch, deg"),
     "PTCH_LIM_MIN_DEG": ParamSpec(-25, MAV_PARAM_TYPE_REAL32, -90, 0, "min pitch, deg"),
-    "AIRSPEED_MIN": ParamSpec(12, MAV_PARAM_TYPE_REAL32, 5, 100, "min airspeed demand, m/s"),
-    "AIRSPEED_MAX": ParamSpec(25, MAV_PARAM_TYPE_REAL32, 5, 100, "max airspeed demand, m/s"),
+    "AIRSPEED_MIN": ParamSpec(12, MAV_PARAM_TYPE_INT16, 5, 100, "min airspeed demand, m/s"),
+    "AIRSPEED_MAX": ParamSpec(25, MAV_PARAM_TYPE_INT16, 5, 100, "max airspeed demand, m/s"),
     "AIRSPEED_CRUISE": ParamSpec(17, MAV_PARAM_TYPE_REAL32, 5, 100, "cruise airspeed, m/s"),
     "WP_LOITER_RAD": ParamSpec(60, MAV_PARAM_TYPE_INT16, -32767, 32767, "loiter radius m; negative = counter-clockwise"),
     "ALT_HOLD_RTL": ParamSpec(10000, MAV_PARAM_TYPE_INT32, -1, 1e7, "RTL altitude above home, cm; -1 = current"),
@@ -62,7 +79,9 @@ PARAM_SPECS: dict[str, ParamSpec] = {
     "FENCE_RADIUS": ParamSpec(300, MAV_PARAM_TYPE_REAL32, 30, 10000, "fence radius, m"),
     "FENCE_ALT_MAX": ParamSpec(100, MAV_PARAM_TYPE_REAL32, 10, 1000, "fence max altitude, m"),
     "BATT_CAPACITY": ParamSpec(5000, MAV_PARAM_TYPE_INT32, 0, 1e6, "battery capacity, mAh"),
-    "GUID_TIMEOUT": ParamSpec(3.0, MAV_PARAM_TYPE_REAL32, 0.1, 60, "GUIDED attitude override timeout, s"),
+    **{name: ParamSpec(1, MAV_PARAM_TYPE_INT16, 0, 50, "stream rate, Hz (0 off)") for name in STREAM_PARAMS},
+    "SIM_TURN_EFF": ParamSpec(1.0, MAV_PARAM_TYPE_REAL32, 0.2, 1.5,
+                              "SITL only: course rate / coordinated rate the airframe achieves"),
 }
 
 
@@ -71,6 +90,7 @@ class ParamError(ValueError):
 
 
 def check_param(name: str, value: float) -> float:
+    name = PARAM_ALIASES.get(name, name)
     spec = PARAM_SPECS.get(name)
     if spec is None:
         raise ParamError(f"--param {name}: unknown parameter (fix: use one of {', '.join(sorted(PARAM_SPECS))})")
@@ -120,6 +140,8 @@ class Autopilot:
         self.alt_cmd_m = start_alt_amsl_m
         self.loiter = LoiterTarget(start.e_m, start.n_m, start_alt_amsl_m, self._wp_radius(), self._wp_ccw())
         self.guided_overridden = False
+        #: the armed flag (HEARTBEAT base_mode); a parked aircraft starts disarmed
+        self.armed = True
         self._enter(mode, start, keep_targets=True)
 
     # ---------------------------------------------------------------- parameters
@@ -195,7 +217,7 @@ class Autopilot:
         if int(speed_type) != 0:
             return 2
         if not self.params["AIRSPEED_MIN"] <= speed_mps <= self.params["AIRSPEED_MAX"]:
-            return 2
+            return 4  # FAILED, as ArduPlane 4.7 answers
         self.airspeed_cmd_mps = speed_mps
         return 0
 
@@ -229,7 +251,7 @@ class Autopilot:
     def update(self, nav: NavState) -> None:
         """Compute bank / airspeed / altitude demands for this tick."""
         lim = self.roll_limit_rad
-        if self.is_guided and nav.t_s - self.forced_roll_t_s <= self.params["GUID_TIMEOUT"]:
+        if self.is_guided and nav.t_s - self.forced_roll_t_s <= GUIDED_TIMEOUT_S:
             self.guided_overridden = True
             self.bank_cmd_rad = self.forced_roll_rad
         elif self.mode in WINGS_LEVEL:

@@ -54,6 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=_host_port, action="append", default=[], metavar="HOST:PORT",
                         help="also push every aircraft's telemetry to HOST:PORT (repeatable)")
     parser.add_argument("--mode", default="LOITER", help="start mode (name or ArduPlane number; default LOITER)")
+    parser.add_argument("--start", choices=("airborne", "disarmed"), default="airborne",
+                        help="airborne: flying, armed, in --mode (default); disarmed: parked on the ground at the "
+                             "scenario position, disarmed, in --mode (as a real ArduPlane after boot)")
+    parser.add_argument("--turn-efficiency", type=float, default=None, metavar="F",
+                        help="course rate / coordinated rate g tan(phi)/V the airframe achieves for a commanded "
+                             "bank (parameter SIM_TURN_EFF, 0.2..1.5; default 1.0; ArduPilot's plane model ~0.75)")
     parser.add_argument("--param", type=_param, action="append", default=[], metavar="[ID:]NAME=VALUE",
                         help="set a parameter at start for every aircraft, or for UAV ID (repeatable)")
     parser.add_argument("--out-dir", default=None, help="write DIR/truth.csv")
@@ -95,6 +101,9 @@ def run(args: argparse.Namespace) -> int:
         return _err(f"--speedup {args.speedup}: must be >= 0 (fix: 1 for real time, 0 for max speed)")
     if args.duration_s is not None and not args.duration_s > 0:
         return _err(f"--duration-s {args.duration_s}: must be > 0 (fix: e.g. --duration-s 600)")
+    if args.turn_efficiency is not None and not (math.isfinite(args.turn_efficiency)
+                                                  and 0.2 <= args.turn_efficiency <= 1.5):
+        return _err(f"--turn-efficiency {args.turn_efficiency}: must be 0.2..1.5 (fix: e.g. --turn-efficiency 0.75)")
     if not 1 <= args.processes <= max(1, len(scenario.uavs)):
         return _err(f"--processes {args.processes}: must be 1..{len(scenario.uavs)} (fix: e.g. --processes 2)")
     if args.processes > 1 and args.part is None:
@@ -112,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
         server = SitlServer(scenario, speedup=args.speedup, base_port=args.base_port, wind=wind, params=p_all,
                             params_by_id=p_id, mode=args.mode, out_dir=args.out_dir, sample_s=args.sample_s,
                             outs=args.out, duration_s=args.duration_s, physics_hz=args.physics_hz,
-                            only_indices=only, truth_name=truth_name)
+                            only_indices=only, truth_name=truth_name, start=args.start,
+                            turn_efficiency=args.turn_efficiency)
         server.build()
     except (SitlError, ConfigError) as exc:
         return _err(str(exc))
@@ -167,10 +177,11 @@ def _run_parts(args: argparse.Namespace, n: int) -> int:
     child = ([args.scenario] if args.scenario else []) + ["--speedup", str(args.speedup), "--base-port",
                                                           str(args.base_port), "--mode", str(args.mode),
                                                           "--sample-s", str(args.sample_s),
-                                                          "--physics-hz", str(args.physics_hz)]
+                                                          "--physics-hz", str(args.physics_hz),
+                                                          "--start", args.start]
     for opt, val in (("--wind-mps", args.wind_mps), ("--wind-from-deg", args.wind_from_deg),
                      ("--turbulence", args.turbulence), ("--seed", args.seed), ("--out-dir", args.out_dir),
-                     ("--duration-s", args.duration_s)):
+                     ("--duration-s", args.duration_s), ("--turn-efficiency", args.turn_efficiency)):
         if val is not None:
             child += [opt, str(val)]
     for host, port in args.out:

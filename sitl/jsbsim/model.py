@@ -114,6 +114,11 @@ class AirframeModel:
         self.bank_cmd_rad = 0.0
         self.airspeed_cmd_mps = airspeed_mps
         self.alt_cmd_m = alt_amsl_m
+        #: course rate the airframe achieves / the coordinated rate of the commanded bank (SIM_TURN_EFF):
+        #: the roll loop holds the bank phi with tan(phi) = F tan(phi_cmd), so g tan(phi) / V = F x the
+        #: coordinated rate of the command (an under-turning airframe / roll loop, as ArduPilot's own
+        #: ``plane`` model turns ~25 % less than commanded)
+        self.turn_efficiency = 1.0
         self.climb_max_mps = self.g.climb_max_mps
         self.sink_max_mps = self.g.sink_max_mps
         # loop states
@@ -216,6 +221,8 @@ class AirframeModel:
         scale = 4.0 if scale > 4.0 else scale
 
         bank_c = self.bank_cmd_rad
+        if self.turn_efficiency != 1.0:
+            bank_c = math.atan(self.turn_efficiency * math.tan(max(-1.5, min(1.5, bank_c))))
         if self._yaw_hold is not None:  # start settle: hold the start heading
             err = wrap_pi(self._yaw_hold - f["attitude/psi-rad"])
             bank_c = max(-0.3, min(0.3, 1.0 * err))

@@ -17,7 +17,7 @@ from typing import Any, Iterable, Mapping
 
 from companion.geo import enu_from_geodetic, geodetic_from_enu, theta_to_yaw, wrap_pi, yaw_to_theta
 
-from .autopilot import MODES, MODE_NAMES, Autopilot, NavState, check_param, PARAM_SPECS
+from .autopilot import MODES, MODE_NAMES, PARAM_ALIASES, Autopilot, NavState, check_param, PARAM_SPECS
 from .mavlink_face import MavlinkFace
 from .model import AirframeModel, TrueState
 
@@ -92,7 +92,8 @@ class Vehicle:
     """One aircraft: JSBSim model + autopilot + MAVLink face."""
 
     def __init__(self, index: int, uav: Any, scenario: Any, sysid: int, params: Mapping[str, float],
-                 mode: int, wind: WindSpec, physics_hz: float, loop_div: int, settle_s: float):
+                 mode: int, wind: WindSpec, physics_hz: float, loop_div: int, settle_s: float,
+                 parked: bool = False):
         self.index = index
         self.uav_id = uav.id
         self.sysid = sysid
@@ -109,13 +110,22 @@ class Vehicle:
                                    wind.seed * 1000 + index, physics_hz=physics_hz, loop_div=loop_div)
         self.model.airspeed_cmd_mps = v0
         self.model.alt_cmd_m = alt
-        if settle_s > 0:
+        #: on the ground, disarmed, not flying (``start="disarmed"``): the model is not stepped and
+        #: the aircraft stays parked at its scenario position whatever the mode; arming only sets the flag
+        self.parked = bool(parked)
+        if settle_s > 0 and not self.parked:
             self.model.settle(settle_s)
         self.state: TrueState = self.model.state()
+        if self.parked:
+            glat, glon, _ = geodetic_from_enu(uav.x_m, uav.y_m, 0.0, self.origin)
+            self.state = TrueState(0.0, glat, glon, self.home_amsl_m, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                   theta_to_yaw(uav.theta_rad), 0.0, 0.0, 0.0, 0.0, 0.0)
+            alt = self.home_amsl_m
         self.t_s = 0.0
         self.companion_state = ""
         self.battery = Battery(p["BATT_CAPACITY"])
         self.ap = Autopilot(p, self.home_amsl_m, mode, self.nav(), v0, alt)
+        self.ap.armed = not self.parked
         self.face: MavlinkFace | None = None
         self._course = self.state.course_rad
         self.omega_radps = 0.0
@@ -131,13 +141,16 @@ class Vehicle:
 
     def tick(self, n_steps: int, dt_s: float) -> None:
         ap, m = self.ap, self.model
-        if m.healthy:
+        if self.parked:
+            ap.update(self.nav())
+        elif m.healthy:
             ap.update(self.nav())
             m.bank_cmd_rad = ap.bank_cmd_rad
             m.airspeed_cmd_mps = ap.airspeed_cmd_mps
             m.alt_cmd_m = ap.alt_cmd_m
             m.climb_max_mps = ap.params["TECS_CLMB_MAX"]
             m.sink_max_mps = ap.params["TECS_SINK_MAX"]
+            m.turn_efficiency = ap.params["SIM_TURN_EFF"]
             m.step(n_steps)
             if m.healthy:
                 self.state = m.state()
@@ -186,12 +199,18 @@ class SitlServer:
                  mode: str | int = "LOITER", out_dir: str | Path | None = None, sample_s: float = 0.5,
                  outs: Iterable[tuple[str, int]] = (), duration_s: float | None = None,
                  physics_hz: float = 120.0, loop_div: int = 3, settle_s: float = 15.0, host: str = "127.0.0.1",
-                 only_indices: Iterable[int] | None = None, truth_name: str = "truth.csv"):
+                 only_indices: Iterable[int] | None = None, truth_name: str = "truth.csv",
+                 start: str = "airborne", turn_efficiency: float | None = None):
         self.scenario = scenario
         #: fly only these aircraft (scenario order, 0-based; ports stay base + 10 i): one part of a
         #: swarm split over processes (``orbit sitl --processes P``)
         self.only = None if only_indices is None else frozenset(only_indices)
         self.truth_name = truth_name
+        if start not in ("airborne", "disarmed"):
+            raise SitlError(f"--start {start}: unknown start state (fix: use airborne or disarmed)")
+        #: "airborne": flying, armed, in ``mode`` (the default); "disarmed": parked on the ground at the
+        #: scenario position, disarmed, in ``mode`` (as a real ArduPlane after boot)
+        self.start_state = start
         self.speedup = float(speedup)
         if not (self.speedup >= 0):
             raise SitlError(f"--speedup {speedup}: must be >= 0 (fix: use 1 for real time, 0 for max speed)")
@@ -215,6 +234,8 @@ class SitlServer:
         self.settle_s = settle_s
         self.host = host
         self._params_all = dict(params or {})
+        if turn_efficiency is not None:
+            self._params_all["SIM_TURN_EFF"] = turn_efficiency
         self._params_by_id = {int(k): dict(v) for k, v in (params_by_id or {}).items()}
         ids = {u.id for u in scenario.uavs}
         for uid in self._params_by_id:
@@ -223,9 +244,11 @@ class SitlServer:
         for d in [self._params_all, *self._params_by_id.values()]:
             for k, v in list(d.items()):
                 try:
-                    d[k] = check_param(k, v)
+                    value = check_param(k, v)
                 except ValueError as exc:
                     raise SitlError(str(exc)) from None
+                del d[k]
+                d[PARAM_ALIASES.get(k, k)] = value
         self.vehicles: list[Vehicle] = []
         self.t_s = 0.0
         self._ticks = 0
@@ -252,10 +275,10 @@ class SitlServer:
                     continue
                 p = dict(self._params_all)
                 p.update(self._params_by_id.get(uav.id, {}))
-                sysid = int(p.get("SYSID_THISMAV", uav.id))
-                p["SYSID_THISMAV"] = sysid
+                sysid = int(p.get("MAV_SYSID", uav.id))
+                p["MAV_SYSID"] = sysid
                 v = Vehicle(i, uav, self.scenario, sysid, p, self.mode, self.wind, self.physics_hz, self.loop_div,
-                            self.settle_s)
+                            self.settle_s, parked=self.start_state == "disarmed")
                 port = self.base_port + 10 * i
                 try:
                     v.face = MavlinkFace(v, port, self.outs, self.host)
