@@ -631,3 +631,18 @@ def test_that_talking_listeners_are_never_dropped_for_newcomers(capsys, monkeypa
                 lk.close()
     err = capsys.readouterr().err
     assert "3 listeners active" in err and err.count("ignoring new listener") == 1
+
+
+def test_that_long_status_texts_go_out_in_mavlink2_chunks():
+    srv = SitlServer(_scenario(), speedup=10.0, base_port=free_port_block(1), start="disarmed", settle_s=0)
+    with srv:
+        link = _Link(f"udpout:127.0.0.1:{srv.port_of(SYSID)}", SYSID)
+        try:
+            link.pump(0.5)                     # a new listener gets the banner
+            chunks = link.of("STATUSTEXT", 0)
+        finally:
+            link.close()
+    assert len(chunks) >= 2 and len({c.id for c in chunks}) == 1 and chunks[0].id != 0
+    assert [c.chunk_seq for c in chunks] == list(range(len(chunks)))
+    text = "".join(c.text for c in chunks)
+    assert text == mavlink_face.BANNER and len(text) > 50
