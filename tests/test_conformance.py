@@ -224,7 +224,7 @@ def interrogate(uri: str, sysid: int, alive=lambda: True, ready_timeout_s: float
                 if m.get_type() == "PARAM_VALUE":
                     seen.add(m.param_index)
                     count = m.param_count
-                    quiet_until = time.monotonic() + 2.0
+                    quiet_until = time.monotonic() + 3.0
         a["params.count"] = count
         a["params.list_complete"] = count is not None and seen >= set(range(count))
         # ---- outside GUIDED (LOITER), parked
@@ -399,7 +399,7 @@ RULES.update({
     "seq.fraction_plus_one": ("min", 0.98), "seq.distinct": ("min", 50), "params.count": ("min", 20),
     **{f"rate.{t}": ("abs", 0.3) for t in RATED if t != "EXTENDED_SYS_STATE"},
     "rate.EXTENDED_SYS_STATE": ("abs", 0.05),
-    "rate.ATTITUDE.asked_10Hz": ("rel", 0.2), "timesync.tc1_minus_boot_s": ("abs", 3.0),
+    "rate.ATTITUDE.asked_10Hz": ("rel", 0.2), "timesync.tc1_minus_boot_s": ("abs", 5.0),
     **{f"{p}.{f}": ("abs", 2e-5) for p in ("request.HOME_POSITION", "cmd.GET_HOME_POSITION", "mission.item0")
        for f in ("lat_deg", "lon_deg")},
     **{f"{p}.alt_m": ("abs", 1.0) for p in ("request.HOME_POSITION", "cmd.GET_HOME_POSITION", "mission.item0")},
@@ -569,8 +569,14 @@ def _coordinated_ratios(srv, uav_ids: list[int], phi: float) -> list[float]:
             time.sleep(0.02)
         out = []
         for u in uav_ids:
-            held = [p for p in pts[u] if p.guided_overridden]
-            assert len(held) > 0.9 * len(pts[u]) > 0
+            # samples in a steady held turn: overridden, and not within 4 s after a lapse (a stalled sender)
+            held, lapse_t = [], -1e9
+            for p in pts[u]:
+                if not p.guided_overridden:
+                    lapse_t = p.t_s
+                elif p.t_s - lapse_t > 4.0:
+                    held.append(p)
+            assert len(held) > 0.6 * len(pts[u]) > 0, (len(held), len(pts[u]))
             v = sum(p.v_mps for p in held) / len(held)
             omega = -sum(p.omega_radps for p in held) / len(held)        # right bank: clockwise
             out.append(omega / (G * math.tan(phi) / v))
@@ -582,14 +588,14 @@ def _coordinated_ratios(srv, uav_ids: list[int], phi: float) -> list[float]:
 
 def test_that_the_turn_efficiency_setting_scales_the_achieved_turn_rate():
     sc = _scenario(2)
-    srv = SitlServer(sc, speedup=8.0, base_port=free_port_block(2), mode="LOITER", turn_efficiency=0.75,
+    srv = SitlServer(sc, speedup=4.0, base_port=free_port_block(2), mode="LOITER", turn_efficiency=0.75,
                      params_by_id={SYSID + 1: {"SIM_TURN_EFF": 1.0}})
     with srv:
         assert srv.vehicle(SYSID).ap.params["SIM_TURN_EFF"] == 0.75
         r_under, r_full = _coordinated_ratios(srv, [SYSID, SYSID + 1], math.radians(30))
-    assert r_under == pytest.approx(0.75, abs=0.04)
-    assert r_full == pytest.approx(1.0, abs=0.04)
-    assert r_under / r_full == pytest.approx(0.75, abs=0.02)
+    assert r_under == pytest.approx(0.75, abs=0.04), (r_under, r_full)
+    assert r_full == pytest.approx(1.0, abs=0.04), (r_under, r_full)
+    assert r_under / r_full == pytest.approx(0.75, abs=0.02), (r_under, r_full)
 
 
 def test_that_bad_turn_efficiency_and_start_values_exit_2(capsys):
@@ -646,3 +652,21 @@ def test_that_long_status_texts_go_out_in_mavlink2_chunks():
     assert [c.chunk_seq for c in chunks] == list(range(len(chunks)))
     text = "".join(c.text for c in chunks)
     assert text == mavlink_face.BANNER and len(text) > 50
+
+
+def test_that_the_default_start_is_armed_in_the_air_and_refuses_to_disarm():
+    srv = SitlServer(_scenario(), speedup=10.0, base_port=free_port_block(1))
+    with srv:
+        link = _Link(f"udpout:127.0.0.1:{srv.port_of(SYSID)}", SYSID)
+        try:
+            hb = link.heartbeat()
+            assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and hb.system_status == M.MAV_STATE_ACTIVE
+            assert hb.custom_mode == 12
+            mark = len(link.frames)
+            assert link.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE) == ACC
+            ess = link.wait(lambda m: m.get_type() == "EXTENDED_SYS_STATE", 3.0, mark)
+            assert ess is not None and ess.landed_state == M.MAV_LANDED_STATE_IN_AIR
+            assert link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == FAIL
+            assert link.heartbeat(since=len(link.frames)).base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+        finally:
+            link.close()

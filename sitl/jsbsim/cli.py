@@ -130,7 +130,9 @@ def run(args: argparse.Namespace) -> int:
         return _err(f"--out-dir {args.out_dir}: {exc.strerror} (fix: give a writable folder)")
 
     print(f"orbit sitl: {len(server.vehicles)} JSBSim aircraft (orbit_trainer), scenario {scenario.name}, "
-          f"speedup {args.speedup:g}, wind {wind.speed_mps:g} m/s from {wind.from_deg:g} deg, turbulence {wind.turbulence:g}")
+          f"speedup {args.speedup:g}, wind {wind.speed_mps:g} m/s from {wind.from_deg:g} deg, turbulence {wind.turbulence:g}"
+          + (", parked on the ground, disarmed" if args.start == "disarmed" else "")
+          + (f", turn efficiency {args.turn_efficiency:g}" if args.turn_efficiency is not None else ""))
     print(f"{'UAV':>4} {'SYSID':>5}  {'ENDPOINT (udpin)':<22} {'MODE':<8}")
     for uid, sysid, ep, mode in server.endpoints():
         print(f"{uid:>4} {sysid:>5}  {ep:<22} {mode:<8}")
