@@ -146,8 +146,13 @@ def _listen_sim(link: _Link, sim_s: float, wall_timeout_s: float = 40.0) -> int:
 
 
 def _rate_hz(link: _Link, mtype: str, since: int) -> float:
+    """Messages per second of the autopilot's time: from the message's own stamps where it has them."""
+    msgs = link.of(mtype, since)
+    stamps = [m.time_boot_ms for m in msgs if hasattr(m, "time_boot_ms")]
+    if len(stamps) >= 3 and stamps[-1] > stamps[0]:
+        return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1000.0)
     span = _sim_span_s(link, since)
-    return len(link.of(mtype, since)) / span if span > 0 else float("nan")
+    return len(msgs) / span if span > 0 else float("nan")
 
 
 def _ftp(link: _Link, seq: int, opcode: int, data: bytes = b"") -> tuple | None:
@@ -161,8 +166,72 @@ def _ftp(link: _Link, seq: int, opcode: int, data: bytes = b"") -> tuple | None:
     return (r.payload[3], r.payload[12] if r.payload[3] == 129 else None)     # (ACK 128 / NAK 129, NAK error)
 
 
-def interrogate(uri: str, sysid: int, alive=lambda: True, ready_timeout_s: float = 90.0) -> dict:
-    """Ask the autopilot at ``uri`` the conformance questions; a flat dict of its answers."""
+def _last(link: _Link, mtype: str):
+    for _, m in reversed(link.frames):
+        if m.get_type() == mtype:
+            return m
+    return None
+
+
+def _in_air(link: _Link, sysid: int, a: dict, takeoff: bool, timeout_s: float = 120.0) -> None:
+    """The questions in flight (keys ``air.*``); ``takeoff``: from parked (TAKEOFF to 60 m first)."""
+    link.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 100000)
+    link.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 200000)
+    if takeoff:
+        link.c.mav.param_set_send(sysid, 1, b"TKOFF_ALT", 60.0, M.MAV_PARAM_TYPE_REAL32)
+        assert link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 13) == ACC
+        assert link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACC
+        end = time.monotonic() + timeout_s
+        while (_last(link, "GLOBAL_POSITION_INT") is None or _last(link, "GLOBAL_POSITION_INT").relative_alt < 50000):
+            assert time.monotonic() < end, "no climb to 50 m after take-off"
+            link.pump(0.2)
+    a["air.mode.GUIDED"] = link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15)
+    hb = link.heartbeat(lambda m: m.custom_mode == 15, since=len(link.frames))
+    a["air.hb.flag.armed"] = None if hb is None else bool(hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    a["air.hb.system_status"] = None if hb is None else hb.system_status
+    mark = len(link.frames)
+    link.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
+    ess = link.wait(lambda m: m.get_type() == "EXTENDED_SYS_STATE", 3.0, mark)
+    a["air.ess.landed_state"] = None if ess is None else ess.landed_state
+    a["air.disarm"] = link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    a["air.in.GUIDED_CHANGE_SPEED"] = link.command_int(M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, 20.0)
+    a["air.in.GUIDED_CHANGE_SPEED.above_max"] = link.command_int(M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, 40.0)
+    rel = _last(link, "GLOBAL_POSITION_INT").relative_alt / 1000.0
+    a["air.in.GUIDED_CHANGE_ALTITUDE"] = link.command_int(M.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 6, z=round(rel))
+    # a left bank of 40 deg streamed for 8 s, then nothing: held, then the fixed 3 s override lapses
+    phi = math.radians(-40.0)
+    q = [math.cos(phi / 2), math.sin(phi / 2), 0.0, 0.0]
+    t0 = _last(link, "ATTITUDE").time_boot_ms
+    while _last(link, "ATTITUDE").time_boot_ms - t0 < 8000:
+        link.c.mav.set_attitude_target_send(0, sysid, 1, 198, q, 0, 0, 0, 0)
+        link.pump(0.05)
+    t_stop = _last(link, "ATTITUDE").time_boot_ms
+    mark = len(link.frames)
+    while _last(link, "ATTITUDE").time_boot_ms - t_stop < 7000:
+        link.pump(0.2)
+    held = [m.roll for m in link.of("ATTITUDE", 0) if t_stop - 3000 <= m.time_boot_ms <= t_stop]
+    a["air.roll_held_deg"] = math.degrees(sum(held) / len(held)) if held else None
+    after = [m for m in link.of("ATTITUDE", mark) if abs(m.roll - phi) > math.radians(4.0)]
+    a["air.override_lapse_s"] = (after[0].time_boot_ms - t_stop) / 1000.0 if after else None
+    a["air.fallback_max_bank_deg"] = max((abs(math.degrees(m.roll)) for m in link.of("ATTITUDE", mark)), default=None)
+
+
+def interrogate_in_air(uri: str, sysid: int) -> dict:
+    """The in-flight questions of an aircraft already flying (the imitation's default start)."""
+    a: dict[str, object] = {}
+    link = _Link(uri, sysid)
+    try:
+        assert link.heartbeat() is not None
+        link.pump(1.0)
+        _in_air(link, sysid, a, takeoff=False)
+    finally:
+        link.close()
+    return a
+
+
+def interrogate(uri: str, sysid: int, alive=lambda: True, ready_timeout_s: float = 90.0, fly: bool = False) -> dict:
+    """Ask the autopilot at ``uri`` the conformance questions; a flat dict of its answers.
+    ``fly``: then take off and ask the in-flight ones too (:func:`_in_air`)."""
     a: dict[str, object] = {}
     link = _Link(uri, sysid, alive)
     try:
@@ -345,6 +414,8 @@ def interrogate(uri: str, sysid: int, alive=lambda: True, ready_timeout_s: float
         a["set_mode_msg.custom_mode"] = getattr(link.heartbeat(lambda m: m.custom_mode == 0, since=mark),
                                                 "custom_mode", None)
         a["set_mode_msg.acked"] = bool(link.of("COMMAND_ACK", mark))
+        if fly:
+            _in_air(link, sysid, a, takeoff=True)
     finally:
         link.close()
     return a
@@ -391,6 +462,9 @@ EXPECTED = {
     "ftp.terminate": (128, None), "ftp.list_size0": (129, 3), "ftp.open_missing": (129, 10),
     "ftp.unknown_opcode": (129, 1), "ftp.open_param_pck.answered": True, "statustext.still_answering": True,
     "set_mode_msg.custom_mode": 0, "set_mode_msg.acked": False,
+    "air.mode.GUIDED": ACC, "air.hb.flag.armed": True, "air.hb.system_status": M.MAV_STATE_ACTIVE,
+    "air.ess.landed_state": M.MAV_LANDED_STATE_IN_AIR, "air.disarm": FAIL, "air.in.GUIDED_CHANGE_SPEED": ACC,
+    "air.in.GUIDED_CHANGE_SPEED.above_max": FAIL, "air.in.GUIDED_CHANGE_ALTITUDE": ACC,
 }
 
 #: how the two answer sets are compared: "exact", ("rel", tol), ("abs", tol), ("min", x) (both >= x), None: reported
@@ -399,6 +473,7 @@ RULES.update({
     "seq.fraction_plus_one": ("min", 0.98), "seq.distinct": ("min", 50), "params.count": ("min", 20),
     **{f"rate.{t}": ("abs", 0.3) for t in RATED if t != "EXTENDED_SYS_STATE"},
     "rate.EXTENDED_SYS_STATE": ("abs", 0.05),
+    "air.roll_held_deg": ("abs", 3.0), "air.override_lapse_s": ("abs", 0.6),
     "rate.ATTITUDE.asked_10Hz": ("rel", 0.2), "timesync.tc1_minus_boot_s": ("abs", 5.0),
     **{f"{p}.{f}": ("abs", 2e-5) for p in ("request.HOME_POSITION", "cmd.GET_HOME_POSITION", "mission.item0")
        for f in ("lat_deg", "lon_deg")},
@@ -441,7 +516,11 @@ def imitation_answers():
     srv = SitlServer(sc, speedup=SPEEDUP, base_port=free_port_block(1), mode="MANUAL", start="disarmed",
                      params=SAME_PARAMS)
     with srv:
-        return interrogate(f"udpout:127.0.0.1:{srv.port_of(SYSID)}", SYSID, ready_timeout_s=20.0)
+        a = interrogate(f"udpout:127.0.0.1:{srv.port_of(SYSID)}", SYSID, ready_timeout_s=20.0)
+    srv = SitlServer(sc, speedup=SPEEDUP, base_port=free_port_block(1), mode="LOITER", params=SAME_PARAMS)
+    with srv:
+        a.update(interrogate_in_air(f"udpout:127.0.0.1:{srv.port_of(SYSID)}", SYSID))
+    return a
 
 
 def _ports_free(instance: int) -> bool:
@@ -519,7 +598,7 @@ def real_answers(tmp_path_factory):
                 if time.monotonic() > end or proc.poll() is not None:
                     raise AssertionError(f"arduplane did not open TCP {port}:\n{(work / 'arduplane.log').read_text()}")
                 time.sleep(0.2)
-        return interrogate(link_uri, SYSID, alive=lambda: proc.poll() is None, ready_timeout_s=90.0)
+        return interrogate(link_uri, SYSID, alive=lambda: proc.poll() is None, ready_timeout_s=90.0, fly=True)
     finally:
         stop_process(proc)
         assert proc.poll() is not None
@@ -541,6 +620,9 @@ def test_that_the_imitation_answers_what_arduplane_4_7_was_measured_to_answer(im
     assert abs(a["timesync.tc1_minus_boot_s"]) < 3.0
     for p in ("request.HOME_POSITION", "cmd.GET_HOME_POSITION", "mission.item0"):
         assert a[f"{p}.lat_deg"] == pytest.approx(HOME[0], abs=2e-6) and a[f"{p}.alt_m"] == pytest.approx(HOME[2], abs=0.5)
+    assert a["air.roll_held_deg"] == pytest.approx(-40.0, abs=3.0)
+    assert a["air.override_lapse_s"] == pytest.approx(3.0, abs=0.6)        # the fixed 3 s, not a parameter
+    assert a["air.fallback_max_bank_deg"] <= 65.0 + 1.0                     # ROLL_LIMIT_DEG
 
 
 def test_that_the_imitation_and_the_real_arduplane_answer_alike(imitation_answers, real_answers):

@@ -229,7 +229,8 @@ class AirframeModel:
 
         # roll hold
         e_phi = bank_c - phi
-        self._roll_i = max(-0.2, min(0.2, self._roll_i + g.roll_ki * e_phi * dt))
+        if abs(e_phi) < 0.1:            # integrate near the target only: no wind-up overshoot on a big step
+            self._roll_i = max(-0.2, min(0.2, self._roll_i + g.roll_ki * e_phi * dt))
         ail = scale * (g.roll_kp * e_phi - g.roll_kd * p) + self._roll_i
         # turn coordination: positive rudder yaws left
         r_c = G * math.sin(phi) * math.cos(theta) / v
