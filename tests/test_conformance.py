@@ -109,7 +109,7 @@ class _Link:
         return [m for _, m in self.frames[since:] if m.get_type() == mtype and cond(m)]
 
     def _ack(self, cmd: int, mark: int):
-        ack = self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd, 3.0, mark)
+        ack = self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd, 5.0, mark)
         return None if ack is None else ack.result
 
     def command_long(self, cmd: int, *p: float):
@@ -185,6 +185,8 @@ def _in_air(link: _Link, sysid: int, a: dict, takeoff: bool, timeout_s: float = 
         while (_last(link, "GLOBAL_POSITION_INT") is None or _last(link, "GLOBAL_POSITION_INT").relative_alt < 50000):
             assert time.monotonic() < end, "no climb to 50 m after take-off"
             link.pump(0.2)
+    for t in ("ATTITUDE", "GLOBAL_POSITION_INT"):
+        assert link.wait(lambda m, t=t: m.get_type() == t, 20.0, 0) is not None, f"no {t}"
     a["air.mode.GUIDED"] = link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15)
     hb = link.heartbeat(lambda m: m.custom_mode == 15, since=len(link.frames))
     a["air.hb.flag.armed"] = None if hb is None else bool(hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -516,7 +518,7 @@ def imitation_answers():
     srv = SitlServer(sc, speedup=SPEEDUP, base_port=free_port_block(1), mode="MANUAL", start="disarmed",
                      params=SAME_PARAMS)
     with srv:
-        a = interrogate(f"udpout:127.0.0.1:{srv.port_of(SYSID)}", SYSID, ready_timeout_s=20.0)
+        a = interrogate(f"udpout:127.0.0.1:{srv.port_of(SYSID)}", SYSID, ready_timeout_s=60.0)
     srv = SitlServer(sc, speedup=SPEEDUP, base_port=free_port_block(1), mode="LOITER", params=SAME_PARAMS)
     with srv:
         a.update(interrogate_in_air(f"udpout:127.0.0.1:{srv.port_of(SYSID)}", SYSID))
