@@ -64,29 +64,21 @@ def envelope(params: LawParams, wind_mps: float, roll_limit_deg: float = 45.0) -
 
 
 def _load_params(path: str) -> LawParams:
-    import yaml
+    from .yamlfile import read_yaml
 
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(path, "no such file", "give a scenario or vehicle config YAML")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError:
-        raise ConfigError(path, "is not valid YAML", "fix the YAML syntax") from None
+    data = read_yaml(path, "a scenario or vehicle config YAML file")
     if isinstance(data, dict) and "uavs" in data:
         from .scenario import parse_scenario
         return parse_scenario(data, path).params
-    try:
-        from .vehicle import load_vehicle_config  # the companion's vehicle config
-    except ImportError:
-        raise ConfigError(path, "is not a scenario (no 'uavs')", "give a scenario file") from None
-    return load_vehicle_config(path).params
+    from .vehicle import parse_vehicle_config  # the companion's vehicle or swarm config (shared blocks)
+    return parse_vehicle_config(data, None, path, id_flag=None).params
 
 
 def add_arguments(p) -> None:
     p.add_argument("config", help="scenario or vehicle config YAML")
-    p.add_argument("--wind-mps", type=float, default=0.0, help="steady wind speed, m/s (default 0)")
-    p.add_argument("--roll-limit-deg", type=float, default=45.0,
+    from .argcheck import real
+    p.add_argument("--wind-mps", type=real(0, 60, example="5"), default=0.0, help="steady wind speed, m/s (default 0)")
+    p.add_argument("--roll-limit-deg", type=real(0, 90, lo_open=True, hi_open=True, example="45"), default=45.0,
                    help="the autopilot's ROLL_LIMIT_DEG (default 45, ArduPlane's default)")
 
 
@@ -107,7 +99,7 @@ def run(args) -> int:
         t.add_column(col)
     for name, value, need, ok in e["checks"]:
         t.add_row(name, f"{value:.3f}", need, "[green]ok[/]" if ok else "[red]NO[/]")
-    c = Console()
+    c = Console(soft_wrap=True)   # long lines stay one line when piped
     c.print(t)
     c.print(f"maximum wind: {e['max_wind_mps']:.2f} m/s  (loiter sizing {e['max_wind_loiter_mps']:.2f}, "
             f"speed bounds {e['max_wind_speed_mps']:.2f}, roll limit {e['max_wind_bank_mps']:.2f}, "

@@ -40,18 +40,19 @@ def _param(text: str) -> tuple[int | None, str, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from companion.argcheck import integer, real
     parser.add_argument("scenario", nargs="?", default=None,
                         help="scenario YAML (default: the bundled paper scenario)")
-    parser.add_argument("--speedup", type=float, default=1.0,
+    parser.add_argument("--speedup", type=real(0, 1000, example="1"), default=1.0,
                         help="sim seconds per wall second (default 1; 0 = as fast as possible)")
-    parser.add_argument("--wind-mps", type=float, default=None, help="steady wind speed, m/s (overrides the scenario)")
-    parser.add_argument("--wind-from-deg", type=float, default=None,
+    parser.add_argument("--wind-mps", type=real(0, 60, example="5"), default=None, help="steady wind speed, m/s (overrides the scenario)")
+    parser.add_argument("--wind-from-deg", type=real(-360, 360, example="270"), default=None,
                         help="direction the wind blows FROM, degrees clockwise from North")
-    parser.add_argument("--turbulence", type=float, default=None, help="Dryden turbulence severity 0..7")
-    parser.add_argument("--seed", type=int, default=None, help="turbulence seed")
-    parser.add_argument("--base-port", type=int, default=5760,
+    parser.add_argument("--turbulence", type=real(0, 7, example="3"), default=None, help="Dryden turbulence severity 0..7")
+    parser.add_argument("--seed", type=integer(0, 2 ** 31 - 1, example="1"), default=None, help="turbulence seed")
+    parser.add_argument("--base-port", type=integer(1, 65535, example="5760"), default=5760,
                         help="UDP port of the first aircraft; aircraft i uses base+10*i (default 5760)")
-    parser.add_argument("--out", type=_host_port, action="append", default=[], metavar="HOST:PORT",
+    parser.add_argument("--push", "--out", dest="out", type=_host_port, action="append", default=[], metavar="HOST:PORT",
                         help="also push every aircraft's telemetry to HOST:PORT (repeatable)")
     parser.add_argument("--mode", default="LOITER", help="start mode (name or ArduPlane number; default LOITER)")
     parser.add_argument("--start", choices=("airborne", "disarmed"), default="airborne",
@@ -63,12 +64,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--param", type=_param, action="append", default=[], metavar="[ID:]NAME=VALUE",
                         help="set a parameter at start for every aircraft, or for UAV ID (repeatable)")
     parser.add_argument("--out-dir", default=None, help="write DIR/truth.csv")
-    parser.add_argument("--sample-s", type=float, default=0.5, help="truth sample period, s of sim time")
-    parser.add_argument("--duration-s", type=float, default=None, help="stop after this much sim time")
-    parser.add_argument("--physics-hz", type=float, default=120.0, help="JSBSim rate (default 120)")
-    parser.add_argument("--processes", type=int, default=1,
+    parser.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=0.5, help="truth sample period, s of sim time")
+    parser.add_argument("--duration-s", type=real(0, 1e7, lo_open=True, example="600"), default=None, help="stop after this much sim time")
+    parser.add_argument("--physics-hz", type=real(50, 1000, example="120"), default=120.0,
+                        help="JSBSim rate, 50..1000 Hz (default 120; lower diverges)")
+    parser.add_argument("--processes", type=integer(1, 64, example="2"), default=1,
                         help="split the aircraft over P processes (contiguous blocks; ports unchanged; default 1)")
     parser.add_argument("--part", default=None, help=argparse.SUPPRESS)   # K/P: one child of --processes
+
+
+def field_ready_params(scenario) -> dict[str, float]:
+    """What a field team sets before a sortie (tools/checklists/) and ``orbit preflight`` checks, so
+    the SITL's aircraft start prepared: link-loss failsafe to RTL, a circle fence around the circle,
+    every loiter and every start, and a ceiling above the mission altitude. The SITL's own defaults
+    stay ArduPlane's (no failsafe, no fence); ``--param`` overrides any of these."""
+    p = scenario.params
+    cx, cy = p.circle.center_m
+    far = max(math.hypot(u.x_m, u.y_m) for u in scenario.uavs)       # homes are near the origin or the starts
+    reach = math.hypot(cx, cy) + p.circle.radius_m + p.safety_distance_m + 4 * p.r_l_m
+    radius = min(10000.0, math.ceil((far + reach) / 50.0) * 50.0 + 100.0)
+    alt = max([scenario.mission_alt_m] + [u.alt_m for u in scenario.uavs if u.alt_m is not None])
+    return {"THR_FAILSAFE": 1, "FS_LONG_ACTN": 1, "FENCE_ENABLE": 1, "FENCE_TYPE": 7, "FENCE_ACTION": 1,
+            "FENCE_RADIUS": radius, "FENCE_ALT_MAX": min(1000.0, max(100.0, alt + 50.0))}
 
 
 def _err(text: str) -> int:
@@ -82,8 +99,15 @@ def run(args: argparse.Namespace) -> int:
 
     from .server import SitlError, SitlServer, WindSpec
 
+    from companion.argcheck import out_dir
+    from companion.scenario import check_starts
+
     try:
         scenario = load_scenario(args.scenario)
+        for w in check_starts(scenario):
+            print(f"orbit sitl: warning: {w}", file=sys.stderr)
+        if args.out_dir is not None and args.part is None:
+            out_dir(args.out_dir, "--out-dir")
     except ConfigError as exc:
         return _err(str(exc))
     w = scenario.wind
@@ -113,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         k, n = (int(x) for x in args.part.split("/"))
         only = _block(len(scenario.uavs), k, n)
         truth_name = f"truth-part{k}.csv"
-    p_all: dict[str, float] = {}
+    p_all: dict[str, float] = field_ready_params(scenario)
     p_id: dict[int, dict[str, float]] = {}
     for uid, name, value in args.param:
         (p_all if uid is None else p_id.setdefault(uid, {}))[name] = value
@@ -187,7 +211,7 @@ def _run_parts(args: argparse.Namespace, n: int) -> int:
         if val is not None:
             child += [opt, str(val)]
     for host, port in args.out:
-        child += ["--out", f"{host}:{port}"]
+        child += ["--push", f"{host}:{port}"]
     for uid, name, value in args.param:
         child += ["--param", (f"{uid}:" if uid is not None else "") + f"{name}={value!r}"]
     procs = [subprocess.Popen(base + child + ["--part", f"{k}/{args.processes}"]) for k in range(args.processes)]
