@@ -114,6 +114,11 @@ class AirframeModel:
         self.bank_cmd_rad = 0.0
         self.airspeed_cmd_mps = airspeed_mps
         self.alt_cmd_m = alt_amsl_m
+        #: course rate the airframe achieves / the coordinated rate of the commanded bank (SIM_TURN_EFF):
+        #: the roll loop holds the bank phi with tan(phi) = F tan(phi_cmd), so g tan(phi) / V = F x the
+        #: coordinated rate of the command (an under-turning airframe / roll loop, as ArduPilot's own
+        #: ``plane`` model turns ~25 % less than commanded)
+        self.turn_efficiency = 1.0
         self.climb_max_mps = self.g.climb_max_mps
         self.sink_max_mps = self.g.sink_max_mps
         # loop states
@@ -216,13 +221,16 @@ class AirframeModel:
         scale = 4.0 if scale > 4.0 else scale
 
         bank_c = self.bank_cmd_rad
+        if self.turn_efficiency != 1.0:
+            bank_c = math.atan(self.turn_efficiency * math.tan(max(-1.5, min(1.5, bank_c))))
         if self._yaw_hold is not None:  # start settle: hold the start heading
             err = wrap_pi(self._yaw_hold - f["attitude/psi-rad"])
             bank_c = max(-0.3, min(0.3, 1.0 * err))
 
         # roll hold
         e_phi = bank_c - phi
-        self._roll_i = max(-0.2, min(0.2, self._roll_i + g.roll_ki * e_phi * dt))
+        if abs(e_phi) < 0.1:            # integrate near the target only: no wind-up overshoot on a big step
+            self._roll_i = max(-0.2, min(0.2, self._roll_i + g.roll_ki * e_phi * dt))
         ail = scale * (g.roll_kp * e_phi - g.roll_kd * p) + self._roll_i
         # turn coordination: positive rudder yaws left
         r_c = G * math.sin(phi) * math.cos(theta) / v
