@@ -1,0 +1,448 @@
+"""PX4 fixed-wing backend of :class:`companion.autopilot.base.Autopilot`, on MAVSDK 4.x (asyncio).
+
+MAVSDK's asyncio runs in one background thread (:class:`_Loop`); the companion's loop calls the
+synchronous, thread-safe facade :class:`PX4Autopilot`.
+
+What is sent (measured on PX4 v1.15.4 SIH, see ../shared/px4/README.md): fixed-wing offboard follows
+**position + velocity (+ acceleration)** setpoints as a path; velocity-only or acceleration-only are
+not supported and never sent. Each tick (:func:`path_setpoint`):
+
+- the point: the aircraft's own local NED position, at the mission altitude (z; PX4's TECS holds it);
+- the velocity: the path tangent ``V (cos chi, sin chi, 0)`` in NED, ``chi = pi/2 - theta_ref``,
+  ``theta_ref`` a reference course integrated from the law's ``omega`` on the autopilot clock and
+  kept within :data:`COURSE_REF_MAX_ERR_RAD` of the measured course (a course loop: NPFG turns
+  onto the tangent), ``V`` the measured ground speed (PX4 ignores the magnitude);
+- the acceleration: the curvature feed-forward ``V omega`` along the path's left normal (a left
+  turn is ``omega > 0``), **mirrored** on the versions in :data:`LATERAL_ACCEL_MIRRORED_BEFORE`
+  (1.15.x takes it with the wrong sign; fixed upstream in 04af7db228): PX4 computes the radius
+  ``V^2 / a``, so the turn rate flown is ``omega`` at any ground speed.
+
+Speed: PX4 offboard flies ``FW_AIRSPD_TRIM`` (MAV_CMD_DO_CHANGE_SPEED does not stick in
+offboard), so the law's ``v`` is logged but not flown: ``AutopilotInfo.speed_commandable`` is False.
+
+Engagement: the stream runs before and while in OFFBOARD (>= 10 Hz, PX4 needs > 2 Hz); OFFBOARD
+(main mode 6) is requested only by ``request_guided`` (MAVSDK ``Offboard.start``, once, after the
+stream started: :class:`~companion.autopilot.base.Engagement`). Fallback: PX4 leaves OFFBOARD
+``COM_OF_LOSS_T`` after the last setpoint and does ``COM_OBL_RC_ACT`` (read at connect). MAVSDK's
+Offboard plugin re-sends the last setpoint at 20 Hz on its own thread until the vehicle leaves
+OFFBOARD; so that a *stalled* companion does not keep a stale setpoint alive, a watchdog in the
+MAVSDK thread calls ``Offboard.stop()`` (MAVSDK then commands HOLD: PX4 AUTO.LOITER) when no fresh
+command came for :data:`STALL_S`. A killed companion stops everything: PX4's own failsafe.
+
+MAVSDK covers everything needed here (no pymavlink): telemetry, params, info, action, offboard,
+and ``MavlinkDirect`` for the three things its plugins do not express: GLOBAL_POSITION_INT with
+its ``time_boot_ms`` (the autopilot clock, position and velocity in one sample), the raw HEARTBEAT
+(PX4 custom main/sub mode, so OFFBOARD is told from everything else, and the armed flag), and
+sending STATUSTEXT / NAMED_VALUE_INT to the ground station (PX4 forwards them).
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import queue
+import threading
+import time
+from typing import Callable
+
+from mavsdk.asyncio import Autopilot as MavAutopilot
+from mavsdk.asyncio import Configuration, Mavsdk
+from mavsdk.asyncio.plugins.info import InfoAsync
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkMessage
+from mavsdk.asyncio.plugins.offboard import AccelerationNed, OffboardAsync, PositionNedYaw, VelocityNedYaw
+from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.vehicle import Vehicle
+
+from ..geometry import wrap_pi
+from .base import SEVERITY_INFO, AutopilotInfo, AutopilotRefused, AutopilotState
+
+COMPANION_COMPONENT_ID = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
+OFFBOARD_MAIN_MODE = 6
+PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
+                  8: "RATTITUDE", 9: "SIMPLE", 10: "TERMINATION"}
+PX4_AUTO_SUB_MODES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET",
+                      9: "PRECLAND", 10: "VTOL_TAKEOFF"}
+#: COM_OBL_RC_ACT values (PX4 1.15 parameter reference): what PX4 does after offboard loss
+OBL_ACTIONS = {0: "Position mode", 1: "Altitude mode", 2: "Manual", 3: "Return", 4: "Land", 5: "Hold",
+               6: "Terminate", 7: "Disarm"}
+#: PX4 fixed-wing offboard takes the lateral acceleration with the wrong sign before this version
+#: (measured on 1.15.4; fixed upstream in 04af7db228, 2026): it is then sent mirrored.
+LATERAL_ACCEL_MIRRORED_BEFORE = (1, 16, 0)
+#: the reference course is kept this close to the measured course (no wind-up in a saturated turn)
+COURSE_REF_MAX_ERR_RAD = math.radians(20.0)
+#: a gap in the autopilot clock longer than this restarts the reference course
+COURSE_REF_MAX_DT_S = 0.5
+#: no fresh command for this long (wall s) while MAVSDK streams in OFFBOARD: Offboard.stop() (HOLD)
+STALL_S = 0.6
+#: below this ground speed the tangent uses this speed (PX4 needs a non-zero tangent)
+MIN_TANGENT_SPEED_MPS = 5.0
+PARAMS_FLOAT = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_AIRSPD_TRIM", "COM_OF_LOSS_T", "NAV_LOITER_RAD")
+PARAMS_INT = ("COM_OBL_RC_ACT", "COM_RCL_EXCEPT")
+
+
+def lateral_accel_mirrored(version: tuple[int, int, int]) -> bool:
+    """Whether this PX4 version needs the lateral acceleration mirrored."""
+    return tuple(version) < LATERAL_ACCEL_MIRRORED_BEFORE
+
+
+def px4_mode_name(custom_mode: int) -> str:
+    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+    name = PX4_MAIN_MODES.get(main, f"MODE{main}")
+    if main == 4:
+        name += "." + PX4_AUTO_SUB_MODES.get(sub, str(sub))
+    return name
+
+
+def is_offboard(custom_mode: int) -> bool:
+    return (custom_mode >> 16) & 0xFF == OFFBOARD_MAIN_MODE
+
+
+def path_setpoint(north_m: float, east_m: float, down_m: float, theta_ref_rad: float, speed_mps: float,
+                  omega_radps: float, mirrored: bool):
+    """((n, e, d), (vn, ve, vd), (an, ae, ad)): the path point, its tangent and its curvature
+    feed-forward for a turn at ``omega_radps`` (math sign: > 0 turns left) along course
+    ``theta_ref_rad`` (math angle, CCW from East). NED, SI."""
+    chi = math.pi / 2.0 - theta_ref_rad          # NED course, clockwise from North
+    v = max(speed_mps, MIN_TANGENT_SPEED_MPS) if math.isfinite(speed_mps) else MIN_TANGENT_SPEED_MPS
+    w = omega_radps if math.isfinite(omega_radps) else 0.0
+    vel = (v * math.cos(chi), v * math.sin(chi), 0.0)
+    # left normal of the NED course chi: (sin chi, -cos chi)
+    a = v * w
+    acc = (a * math.sin(chi), -a * math.cos(chi), 0.0)
+    if mirrored:
+        acc = (-acc[0], -acc[1], 0.0)
+    return (north_m, east_m, down_m), vel, acc
+
+
+class CourseReference:
+    """``theta_ref``: the law's ``omega`` integrated on the autopilot clock, held within
+    :data:`COURSE_REF_MAX_ERR_RAD` of the measured course. Pure."""
+
+    def __init__(self):
+        self.theta_rad: float | None = None
+        self.t_s: float | None = None
+
+    def reset(self) -> None:
+        self.theta_rad = self.t_s = None
+
+    def update(self, t_s: float, course_rad: float, omega_radps: float) -> float:
+        if self.theta_rad is None or self.t_s is None or not 0.0 < t_s - self.t_s <= COURSE_REF_MAX_DT_S:
+            self.theta_rad = course_rad
+        else:
+            self.theta_rad = wrap_pi(self.theta_rad + omega_radps * (t_s - self.t_s))
+        err = wrap_pi(self.theta_rad - course_rad)
+        if abs(err) > COURSE_REF_MAX_ERR_RAD:
+            self.theta_rad = wrap_pi(course_rad + math.copysign(COURSE_REF_MAX_ERR_RAD, err))
+        self.t_s = t_s
+        return self.theta_rad
+
+
+def mavsdk_uri(uri: str) -> str:
+    """``udpin:HOST:PORT`` (pymavlink style) or ``udpin://HOST:PORT`` (MAVSDK) -> MAVSDK's form."""
+    u = uri.strip()
+    for kind in ("udpin", "udpout", "tcpin", "tcpout", "serial"):
+        if u.startswith(kind + ":") and not u.startswith(kind + "://"):
+            return f"{kind}://{u[len(kind) + 1:]}"
+    return u
+
+
+class _Loop:
+    """An asyncio event loop in a daemon thread; ``call(coro, timeout)`` from any thread."""
+
+    def __init__(self):
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self._run, name="mavsdk-asyncio", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self.loop)
+        self.loop.run_forever()
+
+    def submit(self, coro) -> "asyncio.Future":
+        return asyncio.run_coroutine_threadsafe(coro, self.loop)
+
+    def call(self, coro, timeout_s: float):
+        return self.submit(coro).result(timeout_s)
+
+    def stop(self) -> None:
+        if self.loop.is_running():
+            self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(5.0)
+
+
+class PX4Autopilot:
+    """The PX4 backend. ``log(event, reason, **extra)`` receives the backend's decisions."""
+
+    def __init__(self, uri: str, sysid: int, *, mirror_lateral_accel: bool | None = None,
+                 log: Callable[..., None] | None = None, clock: Callable[[], float] = time.monotonic):
+        self.uri = mavsdk_uri(uri)
+        self.sysid = sysid
+        self.mirror_override = mirror_lateral_accel
+        self.mirrored = True
+        self.log = log or (lambda *a, **k: None)
+        self.clock = clock
+        self.info: AutopilotInfo | None = None
+        self._loop = _Loop()
+        self._states: "queue.Queue[AutopilotState]" = queue.Queue(maxsize=1000)
+        self._lock = threading.Lock()
+        self._custom_mode: int | None = None
+        self._armed = False
+        self._in_air = False
+        self._ned: tuple[float, float, float] | None = None     # local position (n, e, d), m
+        self._last_t_s: float | None = None
+        self._tasks: list = []
+        self._quiet = False
+        self._last_cmd_wall: float | None = None
+        self._streaming_offboard = False
+        self.course_ref = CourseReference()
+        self.setpoints_sent = 0
+        self.send_errors = 0
+        self.stall_stops = 0
+        self._mavsdk = self._system = None
+        self._offboard = self._telemetry = self._direct = None
+
+    # ------------------------------------------------------------------ connect
+    def connect(self, timeout_s: float = 60.0) -> AutopilotInfo:
+        try:
+            self.info = self._loop.call(self._connect(timeout_s), timeout_s + 30.0)
+        except AutopilotRefused:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any MAVSDK failure is a refusal with its reason
+            raise AutopilotRefused(f"MAVSDK on {self.uri}: {exc!r}") from None
+        return self.info
+
+    async def _connect(self, timeout_s: float) -> AutopilotInfo:
+        self._mavsdk = Mavsdk(Configuration.create_manual(self.sysid, COMPANION_COMPONENT_ID, True))
+        await self._mavsdk.add_any_connection(self.uri)
+        end = time.monotonic() + timeout_s
+        system = None
+        while system is None and time.monotonic() < end:
+            s = await self._mavsdk.first_autopilot(min(2.0, max(0.1, end - time.monotonic())))
+            if s is None:
+                continue
+            for cand in await self._mavsdk.get_systems():
+                if await cand.get_system_id() == self.sysid and await cand.has_autopilot():
+                    system = cand
+                    break
+            else:
+                await asyncio.sleep(0.5)
+        if system is None:
+            raise AutopilotRefused(f"no autopilot with sysid {self.sysid} on {self.uri} in {timeout_s:g} s")
+        ap, veh = await system.autopilot_type(), await system.vehicle_type()
+        if ap != MavAutopilot.PX4:
+            raise AutopilotRefused(f"autopilot firmware is {ap.name}, not PX4")
+        if veh != Vehicle.FIXED_WING:
+            raise AutopilotRefused(f"vehicle is {veh.name}, not a fixed-wing")
+        self._system = system
+        self._telemetry = TelemetryAsync(system)
+        self._offboard = OffboardAsync(system)
+        self._direct = MavlinkDirectAsync(system)
+        param = ParamAsync(system)
+        values: dict[str, float] = {}
+        for name in PARAMS_FLOAT + PARAMS_INT:
+            for _ in range(3):
+                try:
+                    values[name] = float(await (param.get_param_float(name) if name in PARAMS_FLOAT
+                                                else param.get_param_int(name)))
+                    break
+                except Exception:  # noqa: BLE001 - retried, then reported missing
+                    await asyncio.sleep(0.3)
+        missing = [n for n in ("FW_R_LIM", "COM_OF_LOSS_T", "FW_AIRSPD_TRIM") if n not in values]
+        if missing:
+            raise AutopilotRefused("no value for PX4 parameter " + ", ".join(missing))
+        version = (0, 0, 0)
+        try:
+            v = await InfoAsync(system).get_version()
+            version = (v.flight_sw_major, v.flight_sw_minor, v.flight_sw_patch)
+        except Exception:  # noqa: BLE001 - unknown version: assume the measured one (mirrored)
+            version = (1, 15, 4)
+        self.mirrored = lateral_accel_mirrored(version) if self.mirror_override is None else self.mirror_override
+        obl = int(values.get("COM_OBL_RC_ACT", 0))
+        loss_t = values["COM_OF_LOSS_T"]
+        for coro in (self._watch_position(), self._watch_heartbeat(), self._watch_in_air(), self._watch_ned(),
+                     self._watchdog()):
+            self._tasks.append(asyncio.ensure_future(coro))
+        return AutopilotInfo(
+            firmware="PX4 %d.%d.%d" % version, autopilot="px4", sysid=self.sysid, guided_mode="OFFBOARD",
+            roll_limit_rad=math.radians(values["FW_R_LIM"]), airspeed_min_mps=values.get("FW_AIRSPD_MIN"),
+            airspeed_max_mps=values.get("FW_AIRSPD_MAX"), airspeed_trim_mps=values["FW_AIRSPD_TRIM"],
+            speed_commandable=False, setpoint_timeout_s=loss_t,
+            fallback=(f"leaves OFFBOARD {loss_t:g} s after the last setpoint (COM_OF_LOSS_T), then "
+                      f"COM_OBL_RC_ACT={obl} ({OBL_ACTIONS.get(obl, '?')}; without RC PX4 degrades it to Hold/Return)"),
+            loiter_radius_m=values.get("NAV_LOITER_RAD"), params=values)
+
+    # ------------------------------------------------------------------ telemetry (MAVSDK thread)
+    async def _watch_position(self) -> None:
+        async for m in self._direct.subscribe_message("GLOBAL_POSITION_INT"):
+            try:
+                self._on_position(m)
+            except Exception:  # noqa: BLE001 - a malformed message never stops the stream
+                continue
+
+    def _on_position(self, m) -> None:
+        if m.system_id != self.sysid or m.component_id != 1:
+            return
+        f = json.loads(m.fields_json)
+        t_s = f["time_boot_ms"] / 1000.0
+        lat, lon = f["lat"] / 1e7, f["lon"] / 1e7
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180) or (f["lat"] == 0 and f["lon"] == 0):
+            return
+        hdg = f.get("hdg", 65535)
+        with self._lock:
+            mode = self._custom_mode
+            st = AutopilotState(
+                t_s=t_s, lat_deg=lat, lon_deg=lon, alt_msl_m=f["alt"] / 1000.0, rel_alt_m=f["relative_alt"] / 1000.0,
+                vn_mps=f["vx"] / 100.0, ve_mps=f["vy"] / 100.0, vd_mps=f["vz"] / 100.0,
+                heading_rad=None if hdg == 65535 else wrap_pi(math.pi / 2 - math.radians(hdg / 100.0)),
+                armed=self._armed, in_air=self._in_air, mode="?" if mode is None else px4_mode_name(mode),
+                guided=mode is not None and is_offboard(mode), wall_s=self.clock())
+        try:
+            self._states.put_nowait(st)
+        except queue.Full:
+            pass
+
+    async def _watch_heartbeat(self) -> None:
+        async for m in self._direct.subscribe_message("HEARTBEAT"):
+            try:
+                if m.system_id != self.sysid or m.component_id != 1:
+                    continue
+                f = json.loads(m.fields_json)
+                with self._lock:
+                    self._custom_mode = int(f["custom_mode"])
+                    self._armed = bool(int(f["base_mode"]) & 128)
+                    if not is_offboard(self._custom_mode):
+                        self._streaming_offboard = False
+            except Exception:  # noqa: BLE001
+                continue
+
+    async def _watch_in_air(self) -> None:
+        async for v in self._telemetry.subscribe_in_air():
+            self._in_air = bool(v)
+
+    async def _watch_ned(self) -> None:
+        async for pv in self._telemetry.subscribe_position_velocity_ned():
+            p = pv.position
+            if all(math.isfinite(x) for x in (p.north_m, p.east_m, p.down_m)):
+                self._ned = (p.north_m, p.east_m, p.down_m)
+
+    async def _watchdog(self) -> None:
+        while True:
+            await asyncio.sleep(0.1)
+            with self._lock:
+                live = self._streaming_offboard and self._custom_mode is not None and is_offboard(self._custom_mode)
+                last = self._last_cmd_wall
+            if live and last is not None and self.clock() - last > STALL_S:
+                self._streaming_offboard = False
+                self.stall_stops += 1
+                self.log("stall_stop", f"no fresh command for {STALL_S:g} s in OFFBOARD: Offboard.stop() (HOLD) so "
+                                       "MAVSDK does not keep re-sending a stale setpoint")
+                try:
+                    await self._offboard.stop()
+                except Exception:  # noqa: BLE001
+                    pass
+
+    # ------------------------------------------------------------------ facade
+    def next_state(self, timeout_s: float) -> AutopilotState | None:
+        """The newest state with a newer autopilot time (older queued ones are skipped)."""
+        end = self.clock() + timeout_s
+        st = None
+        while True:
+            try:
+                s = self._states.get(timeout=max(0.0, end - self.clock())) if st is None else self._states.get_nowait()
+            except queue.Empty:
+                break
+            if self._last_t_s is None or s.t_s > self._last_t_s or s.t_s < self._last_t_s - 5.0:
+                st = s if st is None or s.t_s > st.t_s else st
+        if st is not None:
+            self._last_t_s = st.t_s
+        return st
+
+    def _send_setpoint(self, state: AutopilotState, theta_ref: float, omega: float, alt_m: float) -> None:
+        ned = self._ned
+        if ned is None or self._quiet:
+            return
+        # z: the mission height above home, in the local frame: d_now shifted by the height error
+        down = ned[2] + (state.rel_alt_m - alt_m)
+        pos, vel, acc = path_setpoint(ned[0], ned[1], down, theta_ref, state.ground_speed_mps, omega, self.mirrored)
+        yaw = math.degrees(math.atan2(vel[1], vel[0]))
+        fut = self._loop.submit(self._offboard.set_position_velocity_acceleration_ned(
+            PositionNedYaw(*pos, yaw), VelocityNedYaw(*vel, yaw), AccelerationNed(*acc)))
+        fut.add_done_callback(self._sent)
+        with self._lock:
+            self._last_cmd_wall = self.clock()
+            if state.guided:
+                self._streaming_offboard = True
+
+    def _sent(self, fut) -> None:
+        if fut.cancelled() or fut.exception() is not None:
+            self.send_errors += 1
+        else:
+            self.setpoints_sent += 1
+
+    def standby(self, state: AutopilotState, alt_m: float) -> None:
+        """Straight on along the measured course at the mission altitude: the stream OFFBOARD needs."""
+        self.course_ref.reset()
+        self._send_setpoint(state, state.course_rad, 0.0, alt_m)
+
+    def command(self, state: AutopilotState, v_mps: float, omega_radps: float, alt_m: float) -> None:
+        theta_ref = self.course_ref.update(state.t_s, state.course_rad, omega_radps)
+        self._send_setpoint(state, theta_ref, omega_radps, alt_m)
+
+    def request_guided(self) -> bool:
+        """MAVSDK ``Offboard.start()``: sends the current setpoint and switches to OFFBOARD."""
+        try:
+            self._loop.call(self._offboard.start(), 10.0)
+            return True
+        except Exception as exc:  # noqa: BLE001 - refused: reported, never retried by the caller
+            self.log("engage_refused", f"Offboard.start(): {exc}")
+            return False
+
+    def set_fallback_loiter(self, centre_lat_deg: float, centre_lon_deg: float, radius_m: float, ccw: bool,
+                            alt_m: float) -> None:
+        """No-op: PX4's offboard-loss action is chosen by COM_OBL_RC_ACT, not by a guided point."""
+
+    def stop_commanding(self, reason: str) -> None:
+        """No more setpoints from us; MAVSDK stops its re-sending once PX4 leaves OFFBOARD (its
+        heartbeat), which PX4 does ``COM_OF_LOSS_T`` after the last setpoint reached it."""
+        self._quiet = True
+        self.course_ref.reset()
+        self.log("stop_commanding", reason)
+
+    def resume_commanding(self) -> None:
+        self._quiet = False
+
+    @property
+    def quiet(self) -> bool:
+        return self._quiet
+
+    def _direct_send(self, name: str, fields: dict) -> None:
+        if self._direct is None:
+            return
+        msg = MavlinkMessage(message_name=name, system_id=self.sysid, component_id=COMPANION_COMPONENT_ID,
+                             target_system_id=0, target_component_id=0, fields_json=json.dumps(fields))
+        fut = self._loop.submit(self._direct.send_message(msg))
+        fut.add_done_callback(lambda f: None if f.cancelled() else f.exception())
+
+    def status_text(self, text: str, severity: int = SEVERITY_INFO) -> None:
+        raw = text.encode("ascii", "replace").decode()[:50]
+        self._direct_send("STATUSTEXT", {"severity": int(severity), "text": raw, "id": 0, "chunk_seq": 0})
+
+    def report_state(self, law_mode: int, t_s: float) -> None:
+        self._direct_send("NAMED_VALUE_INT", {"time_boot_ms": int(t_s * 1000) & 0xFFFFFFFF, "name": "ORB_ST",
+                                              "value": int(law_mode)})
+
+    def close(self) -> None:
+        """Stop the MAVSDK thread; no mode change (PX4's own failsafe applies if it was in OFFBOARD)."""
+        self._quiet = True
+
+        async def _shutdown():
+            for t in self._tasks:
+                t.cancel()
+            await asyncio.sleep(0)
+
+        try:
+            self._loop.call(_shutdown(), 5.0)
+        except Exception:  # noqa: BLE001
+            pass
+        self._loop.stop()
