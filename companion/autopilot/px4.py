@@ -54,6 +54,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.vehicle import Vehicle
 
+from ..geo import enu_from_geodetic
 from ..geometry import wrap_pi
 from .base import SEVERITY_INFO, AutopilotInfo, AutopilotRefused, AutopilotState
 
@@ -74,11 +75,24 @@ COURSE_REF_MAX_ERR_RAD = math.radians(20.0)
 #: a gap in the autopilot clock longer than this restarts the reference course
 COURSE_REF_MAX_DT_S = 0.5
 #: no fresh command for this long (wall s) while MAVSDK streams in OFFBOARD: Offboard.stop() (HOLD)
-STALL_S = 0.6
+STALL_S = 1.5
+#: GLOBAL_POSITION_INT and LOCAL_POSITION_NED are asked at this rate (Hz of autopilot time): twice the
+#: guidance rate, so every tick has a fresh sample; PX4's onboard link sends ~50 Hz by default, more
+#: than a Python subscriber needs
+TELEMETRY_RATE_HZ = 20.0
 #: below this ground speed the tangent uses this speed (PX4 needs a non-zero tangent)
 MIN_TANGENT_SPEED_MPS = 5.0
+#: LOCAL_POSITION_NED older than this (wall s) is not used for a setpoint
+NED_MAX_AGE_S = 0.3
 PARAMS_FLOAT = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_AIRSPD_TRIM", "COM_OF_LOSS_T", "NAV_LOITER_RAD")
 PARAMS_INT = ("COM_OBL_RC_ACT", "COM_RCL_EXCEPT")
+
+
+class _Origin:
+    __slots__ = ("lat_deg", "lon_deg", "alt_m")
+
+    def __init__(self, lat_deg: float, lon_deg: float, alt_m: float):
+        self.lat_deg, self.lon_deg, self.alt_m = lat_deg, lon_deg, alt_m
 
 
 def lateral_accel_mirrored(version: tuple[int, int, int]) -> bool:
@@ -190,6 +204,8 @@ class PX4Autopilot:
         self._armed = False
         self._in_air = False
         self._ned: tuple[float, float, float] | None = None     # local position (n, e, d), m
+        self._ned_wall = 0.0
+        self._origin = None     # PX4's local frame origin (GPS_GLOBAL_ORIGIN): setpoints from the state's lat/lon
         self._last_t_s: float | None = None
         self._tasks: list = []
         self._quiet = False
@@ -238,6 +254,17 @@ class PX4Autopilot:
         self._telemetry = TelemetryAsync(system)
         self._offboard = OffboardAsync(system)
         self._direct = MavlinkDirectAsync(system)
+        for set_rate in (self._telemetry.set_rate_position, self._telemetry.set_rate_position_velocity_ned):
+            try:
+                await set_rate(TELEMETRY_RATE_HZ)
+            except Exception:  # noqa: BLE001 - the default (faster) rate also works
+                pass
+        try:
+            o = await asyncio.wait_for(self._telemetry.get_gps_global_origin(), 10.0)
+            if all(math.isfinite(x) for x in (o.latitude_deg, o.longitude_deg, o.altitude_m)):
+                self._origin = _Origin(o.latitude_deg, o.longitude_deg, o.altitude_m)
+        except Exception:  # noqa: BLE001 - then LOCAL_POSITION_NED (checked fresh) gives the point
+            self._origin = None
         param = ParamAsync(system)
         values: dict[str, float] = {}
         for name in PARAMS_FLOAT + PARAMS_INT:
@@ -260,8 +287,10 @@ class PX4Autopilot:
         self.mirrored = lateral_accel_mirrored(version) if self.mirror_override is None else self.mirror_override
         obl = int(values.get("COM_OBL_RC_ACT", 0))
         loss_t = values["COM_OF_LOSS_T"]
-        for coro in (self._watch_position(), self._watch_heartbeat(), self._watch_in_air(), self._watch_ned(),
-                     self._watchdog()):
+        watchers = [self._watch_position(), self._watch_heartbeat(), self._watch_in_air(), self._watchdog()]
+        if self._origin is None:
+            watchers.append(self._watch_ned())
+        for coro in watchers:
             self._tasks.append(asyncio.ensure_future(coro))
         return AutopilotInfo(
             firmware="PX4 %d.%d.%d" % version, autopilot="px4", sysid=self.sysid, guided_mode="OFFBOARD",
@@ -325,6 +354,7 @@ class PX4Autopilot:
             p = pv.position
             if all(math.isfinite(x) for x in (p.north_m, p.east_m, p.down_m)):
                 self._ned = (p.north_m, p.east_m, p.down_m)
+                self._ned_wall = self.clock()
 
     async def _watchdog(self) -> None:
         while True:
@@ -358,9 +388,20 @@ class PX4Autopilot:
             self._last_t_s = st.t_s
         return st
 
+    def local_ned(self, state: AutopilotState) -> tuple[float, float, float] | None:
+        """The state's own position in PX4's local NED frame (from its lat/lon and PX4's origin: the
+        same sample as the law's), or the latest LOCAL_POSITION_NED when fresh; None otherwise. A stale
+        point would make PX4 circle it (position-setpoint behaviour), so it is never used."""
+        if self._origin is not None:
+            e, n, u = enu_from_geodetic(state.lat_deg, state.lon_deg, state.alt_msl_m, self._origin)
+            return n, e, -u
+        if self._ned is None or self.clock() - self._ned_wall > NED_MAX_AGE_S:
+            return None
+        return self._ned
+
     def _send_setpoint(self, state: AutopilotState, theta_ref: float, omega: float, alt_m: float) -> None:
-        ned = self._ned
-        if ned is None or self._quiet:
+        ned = self.local_ned(state) if not self._quiet else None
+        if ned is None:
             return
         # z: the mission height above home, in the local frame: d_now shifted by the height error
         down = ned[2] + (state.rel_alt_m - alt_m)

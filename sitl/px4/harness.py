@@ -98,7 +98,8 @@ class Px4Instance:
         self.workdir.mkdir(parents=True)
         env = dict(os.environ, PX4_SIM_SPEED_FACTOR=f"{self.speed_factor:g}")
         if self.home[0] is not None:
-            env["PX4_HOME_LAT"], env["PX4_HOME_LON"] = f"{self.home[0]:.7f}", f"{self.home[1]:.7f}"
+            # SIH_LOC_LAT0/LON0 are int32 in 1e-7 deg in 1.15 (px4-rc.simulator: param set ... $PX4_HOME_LAT)
+            env["PX4_HOME_LAT"], env["PX4_HOME_LON"] = str(round(self.home[0] * 1e7)), str(round(self.home[1] * 1e7))
         self._log = open(self.workdir.parent / f"px4_{self.index}.log", "w")
         self.proc = subprocess.Popen([str(self.launcher), str(self.index), str(self.workdir)], stdout=self._log,
                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,

@@ -1,0 +1,307 @@
+"""PX4 through MAVSDK: the pure parts always; against the real PX4 v1.15 SIH SITL when ``ORBIT_PX4``
+points at ``px4-sitl`` (skipped with the reason otherwise).
+
+Real-binary tests share one airborne aircraft (instance 5, sysid 6; ports 14545/14585/18575) and fly,
+in order: the lateral-acceleration sign, one companion end to end (OFFBOARD, ON_CIRCLE), the
+operator leaving OFFBOARD, a killed companion. Then the 3-UAV swarm through ``sitl.px4.demo``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from companion.autopilot.base import Action, AutopilotState, Engagement
+from companion.autopilot.px4 import (CourseReference, is_offboard, lateral_accel_mirrored, path_setpoint,
+                                     px4_mode_name)
+
+PX4 = os.environ.get("ORBIT_PX4")
+HAVE_PX4 = bool(PX4) and Path(PX4).is_file() and os.access(PX4, os.X_OK)
+needs_px4 = pytest.mark.skipif(not HAVE_PX4, reason="ORBIT_PX4 is unset or not the px4-sitl launcher "
+                                                    "(../shared/px4/px4-sitl; build: make px4_sitl sihsim_airplane)")
+SPEED = 3.0          # PX4_SIM_SPEED_FACTOR
+INSTANCE = 5
+
+
+# ----------------------------------------------------------------------------- pure
+
+def _state(**kw) -> AutopilotState:
+    d = dict(t_s=1.0, lat_deg=47.0, lon_deg=8.0, alt_msl_m=550.0, rel_alt_m=50.0, vn_mps=12.0, ve_mps=0.0,
+             vd_mps=0.0, heading_rad=math.pi / 2, armed=True, in_air=True, mode="AUTO.LOITER", guided=False, wall_s=0.0)
+    d.update(kw)
+    return AutopilotState(**d)
+
+
+def test_path_setpoint_tangent_and_curvature_signs():
+    # course North (theta = pi/2): NED tangent (v, 0); a left turn's left normal is West (east < 0)
+    pos, vel, acc = path_setpoint(10.0, 20.0, -50.0, math.pi / 2, 12.0, 0.1, mirrored=False)
+    assert pos == (10.0, 20.0, -50.0)
+    assert vel[0] == pytest.approx(12.0) and vel[1] == pytest.approx(0.0, abs=1e-9)
+    assert acc[1] == pytest.approx(-1.2) and acc[0] == pytest.approx(0.0, abs=1e-9)
+    _, _, acc_m = path_setpoint(10.0, 20.0, -50.0, math.pi / 2, 12.0, 0.1, mirrored=True)
+    assert acc_m[1] == pytest.approx(1.2)
+    # course East (theta = 0): tangent (0, v); right turn (omega < 0) -> right normal is South (north < 0)
+    _, vel, acc = path_setpoint(0, 0, 0, 0.0, 10.0, -0.2, mirrored=False)
+    assert vel[1] == pytest.approx(10.0) and acc[0] == pytest.approx(-2.0)
+    # curvature a / |v|^2 = omega / v: PX4 then turns at omega
+    assert math.hypot(*acc[:2]) / math.hypot(*vel[:2]) ** 2 == pytest.approx(0.2 / 10.0)
+
+
+def test_mirror_applies_to_1_15_only():
+    assert lateral_accel_mirrored((1, 15, 4)) and lateral_accel_mirrored((1, 14, 0))
+    assert not lateral_accel_mirrored((1, 16, 0))
+
+
+def test_px4_modes():
+    assert px4_mode_name(6 << 16) == "OFFBOARD" and is_offboard(6 << 16)
+    assert px4_mode_name((4 << 16) | (3 << 24)) == "AUTO.LOITER" and not is_offboard((4 << 16) | (3 << 24))
+    assert px4_mode_name((4 << 16) | (2 << 24)) == "AUTO.TAKEOFF"
+
+
+def test_course_reference_integrates_and_is_bounded():
+    ref = CourseReference()
+    assert ref.update(0.0, 0.3, 0.1) == pytest.approx(0.3)
+    assert ref.update(0.1, 0.3, 0.1) == pytest.approx(0.31)
+    for k in range(2, 100):                      # the aircraft does not turn: the reference stops 20 deg ahead
+        th = ref.update(0.1 * k, 0.3, 0.5)
+    assert th == pytest.approx(0.3 + math.radians(20.0))
+    assert ref.update(20.0, 1.0, 0.1) == pytest.approx(1.0)   # a clock gap restarts it
+
+
+def test_engagement_rules():
+    e = Engagement(request_once=True)
+    assert e.update(_state(mode="AUTO.TAKEOFF", rel_alt_m=20.0)) is Action.NONE     # never during takeoff
+    assert e.update(_state(rel_alt_m=5.0)) is Action.NONE                            # too low
+    assert e.update(_state(), ready=False) is Action.NONE                            # no stream yet
+    assert e.update(_state()) is Action.REQUEST
+    assert e.update(_state()) is Action.NONE                                         # asked once only
+    assert e.update(_state(mode="OFFBOARD", guided=True)) is Action.ENGAGE
+    assert e.update(_state(mode="OFFBOARD", guided=True)) is Action.NONE
+    assert e.update(_state(mode="AUTO.LOITER")) is Action.DISENGAGE and e.operator_left
+    for _ in range(3):
+        assert e.update(_state()) is Action.NONE                                     # never re-requested
+    assert e.update(_state(mode="OFFBOARD", guided=True)) is Action.ENGAGE          # the operator may, himself
+    e2 = Engagement()
+    assert e2.update(_state(mode="OFFBOARD", guided=True, armed=False)) is Action.NONE
+    assert e2.update(_state(mode="OFFBOARD", guided=True)) is Action.ENGAGE
+    assert e2.update(_state(mode="OFFBOARD", guided=True, in_air=False)) is Action.DISENGAGE
+    assert not e2.operator_left
+
+
+def test_demo_without_px4_is_bad_input(tmp_path, capsys):
+    from sitl.px4.demo import main
+    old = os.environ.pop("ORBIT_PX4", None)
+    try:
+        assert main(["--out", str(tmp_path)]) == 2
+        assert main(["--px4", str(tmp_path / "nope"), "--out", str(tmp_path)]) == 2
+    finally:
+        if old is not None:
+            os.environ["ORBIT_PX4"] = old
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all("ORBIT_PX4" in line for line in err)
+
+
+# ----------------------------------------------------------------------------- real PX4
+
+def _wait(pred, timeout_s: float, poll_s: float = 0.1):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(poll_s)
+    return pred()
+
+
+def _decisions(d: Path) -> list[dict]:
+    p = d / "decisions.jsonl"
+    return [json.loads(x) for x in p.read_text().splitlines()] if p.exists() else []
+
+
+@pytest.fixture(scope="module")
+def aircraft(tmp_path_factory):
+    """One PX4 SIH plane in the air, holding (AUTO.LOITER), with the harness's GCS link."""
+    if not HAVE_PX4:
+        pytest.skip("ORBIT_PX4 unset")
+    from sitl.px4.harness import GcsLink, Px4Instance, find_px4
+    work = tmp_path_factory.mktemp("px4")
+    inst = Px4Instance(find_px4(PX4), INSTANCE, work / "px4", 47.397742, 8.545594, SPEED).start()
+    gcs = GcsLink(inst)
+    try:
+        gcs.take_off(50.0, 240.0)
+        assert _wait(lambda: gcs.mode() == "AUTO.LOITER" and gcs.snapshot().rel_alt_m > 35, 200.0), gcs.mode()
+        yield inst, gcs, work
+    finally:
+        gcs.close()
+        inst.stop()
+    assert not inst.alive()
+
+
+def _swarm_file(work: Path, uid: int, uri: str, centre_lat: float, centre_lon: float) -> Path:
+    from sitl.ports import free_udp_port
+    f = work / "one.yaml"
+    f.write_text(yaml.safe_dump({
+        "swarm": {"name": "px4-one"},
+        "mission": {"circle_lat_deg": centre_lat, "circle_lon_deg": centre_lon, "radius_m": 150.0, "alt_m": 50.0},
+        "airframe": {"v_c_mps": 12.0, "v_min_mps": 10.0, "v_max_mps": 13.5, "omega_max_radps": 0.15, "r_uav_m": 3.0},
+        "peers": {"uri": f"relay:127.0.0.1:{free_udp_port()}"}, "guidance": {"rate_hz": 10},
+        "vehicles": [{"id": uid, "autopilot": uri}]}))
+    return f
+
+
+def _companion(cfg: Path, inst, log_dir: Path, engage: bool = True) -> subprocess.Popen:
+    log_dir.mkdir(parents=True, exist_ok=True)
+    return subprocess.Popen([sys.executable, "-m", "companion.px4_companion", "--config", str(cfg), "--id",
+                             str(inst.sysid), "--autopilot", inst.companion_uri, "--log-dir", str(log_dir),
+                             *(["--engage"] if engage else [])],
+                            stdout=open(log_dir / "stderr.log", "w"), stderr=subprocess.STDOUT)
+
+
+def _course_rate(gcs, sim_s: float) -> float:
+    """Mean ground-course rate (rad/s of sim time, math sign) over ``sim_s``."""
+    a = gcs.snapshot()
+    time.sleep(sim_s / SPEED)
+    b = gcs.snapshot()
+    th_a, th_b = math.atan2(a.vn_mps, a.ve_mps), math.atan2(b.vn_mps, b.ve_mps)
+    return math.remainder(th_b - th_a, 2 * math.pi) / (b.t_boot_s - a.t_boot_s)
+
+
+@needs_px4
+def test_lateral_acceleration_sign_on_the_real_binary(aircraft):
+    """A line through the aircraft along its own course (no course loop), curvature for a LEFT turn
+    (omega > 0): mirrored, PX4 1.15 turns left at about omega; unmirrored, it turns right."""
+    from companion.autopilot.px4 import PX4Autopilot
+    inst, gcs, _ = aircraft
+    ap = PX4Autopilot(inst.companion_uri, inst.sysid)
+    omega = 0.12
+    try:
+        info = ap.connect(60.0)
+        assert info.firmware.startswith("PX4 1.15") and ap.mirrored and info.setpoint_timeout_s == 1.0
+
+        def stream(mirrored: bool, sim_s: float) -> None:
+            end = time.monotonic() + sim_s / SPEED
+            while time.monotonic() < end:
+                st = ap.next_state(1.0)
+                ned = ap.local_ned(st)
+                pos, vel, acc = path_setpoint(ned[0], ned[1], ned[2] + st.rel_alt_m - 50.0, st.course_rad,
+                                              st.ground_speed_mps, omega, mirrored)
+                from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
+                ap._loop.call(ap._offboard.set_position_velocity_acceleration_ned(
+                    PositionNedYaw(*pos, 0.0), VelocityNedYaw(*vel, 0.0), AccelerationNed(*acc)), 2.0)
+                time.sleep(0.05 / SPEED)
+
+        stream(True, 2.0)
+        assert ap.request_guided()
+        assert _wait(lambda: gcs.mode() == "OFFBOARD", 10.0)
+        rates = {}
+        for mirrored in (True, False):
+            stream(mirrored, 8.0)                       # settle into the turn
+            st0 = gcs.snapshot()
+            th0 = math.atan2(st0.vn_mps, st0.ve_mps)
+            stream(mirrored, 10.0)
+            st1 = gcs.snapshot()
+            rates[mirrored] = math.remainder(math.atan2(st1.vn_mps, st1.ve_mps) - th0, 2 * math.pi) / (
+                st1.t_boot_s - st0.t_boot_s)
+        print("course rate for a commanded left turn of", omega, "rad/s:", rates)
+        assert rates[True] == pytest.approx(omega, rel=0.35)
+        assert rates[False] < 0.0
+    finally:
+        gcs.set_mode(4, 3)            # the operator takes it back to AUTO.LOITER
+        ap.close()
+    assert _wait(lambda: gcs.mode() == "AUTO.LOITER", 10.0)
+
+
+@needs_px4
+def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
+    inst, gcs, work = aircraft
+    tr = gcs.snapshot()
+    # the circle 350 m north-east of where the aircraft holds
+    lat = tr.lat_deg + 250.0 / 111_320.0
+    lon = tr.lon_deg + 250.0 / (111_320.0 * math.cos(math.radians(tr.lat_deg)))
+    cfg = _swarm_file(work, inst.sysid, inst.companion_uri, lat, lon)
+    d = work / "c1"
+    p = _companion(cfg, inst, d)
+    try:
+        assert _wait(lambda: gcs.mode() == "OFFBOARD", 60.0), "companion --engage never got OFFBOARD"
+        evs = _wait(lambda: [e for e in _decisions(d) if e["event"] == "engaged"], 10.0)
+        assert evs
+        on = _wait(lambda: [e for e in _decisions(d) if e["event"] == "transition" and e["mode"] == "ON_CIRCLE"],
+                   420.0 / SPEED, 0.5)
+        assert on, [e["mode"] for e in _decisions(d) if e["event"] == "transition"]
+        assert gcs.mode() == "OFFBOARD"
+        # 20 s on the circle: radius error from PX4's own position
+        from companion.geo import enu_from_geodetic
+        from companion.vehicle import load_vehicle_config
+        origin = load_vehicle_config(cfg, inst.sysid).origin
+        errs = []
+        end = time.monotonic() + 20.0 / SPEED
+        while time.monotonic() < end:
+            s = gcs.snapshot()
+            x, y, _ = enu_from_geodetic(s.lat_deg, s.lon_deg, 0.0, origin)
+            errs.append(math.hypot(x, y) - 150.0)
+            time.sleep(0.2 / SPEED)
+        rms = math.sqrt(sum(e * e for e in errs) / len(errs))
+        print(f"single aircraft on the 150 m circle: radius error rms {rms:.2f} m, max {max(map(abs, errs)):.2f} m")
+        assert rms < 10.0
+        # the operator leaves OFFBOARD
+        assert gcs.set_mode(4, 3) == 0
+        assert _wait(lambda: [e for e in _decisions(d) if e["event"] == "disengaged"], 10.0)
+        time.sleep(6.0 / SPEED)
+        assert gcs.mode() == "AUTO.LOITER", "OFFBOARD was re-requested"
+        assert p.poll() is None
+        # the stream has stopped: PX4 refuses OFFBOARD now (no offboard signal)
+        assert gcs.set_mode(6) != 0
+        time.sleep(3.0 / SPEED)
+        assert gcs.mode() == "AUTO.LOITER"
+        ev = [e["event"] for e in _decisions(d)]
+        assert ev.count("engage_requested") == 1 and "stop_commanding" in ev
+    finally:
+        p.send_signal(signal.SIGTERM)
+        p.wait(15)
+    assert p.returncode == 0
+
+
+@needs_px4
+def test_killed_companion_px4_leaves_offboard(aircraft):
+    inst, gcs, work = aircraft
+    cfg = work / "one.yaml"
+    d = work / "c2"
+    p = _companion(cfg, inst, d)
+    try:
+        assert _wait(lambda: gcs.mode() == "OFFBOARD", 60.0)
+        time.sleep(3.0 / SPEED)
+    finally:
+        p.kill()
+        p.wait(5)
+    t_kill = gcs.snapshot().t_boot_s
+    left = _wait(lambda: gcs.mode() != "OFFBOARD", 10.0, 0.02)
+    assert left
+    t_left = gcs.snapshot().t_boot_s
+    mode = gcs.mode()
+    print(f"killed companion: PX4 left OFFBOARD after {t_left - t_kill:.2f} s (COM_OF_LOSS_T 1 s) into {mode}")
+    assert t_left - t_kill < 3.0
+    time.sleep(5.0 / SPEED)
+    s = gcs.snapshot()
+    assert s.armed and s.rel_alt_m > 20.0 and gcs.mode() != "OFFBOARD"
+
+
+@needs_px4
+def test_three_aircraft_swarm(tmp_path):
+    from sitl.px4.demo import main
+    out = tmp_path / "swarm"
+    rc = main(["--out", str(out), "--speed-factor", str(SPEED), "--settle-s", "30", "--t-max-s", "700",
+               "--no-plots", "--quiet"])
+    s = json.loads((out / "summary.json").read_text())["run"]
+    print("3-UAV PX4 swarm:", {k: s[k] for k in ("t_all_on_circle_s", "min_separation_m", "radius_error_rms_m",
+                                                  "radius_error_max_m", "loiter_radius_error_max_m")})
+    assert s["samples_below_safety_distance"] == 0 and s["min_separation_m"] >= s["safety_distance_m"]
+    assert s["converged"], s
+    assert rc == 0
