@@ -184,7 +184,9 @@ def test_lateral_acceleration_sign_on_the_real_binary(aircraft):
     omega = 0.12
     try:
         info = ap.connect(60.0)
-        assert info.firmware.startswith("PX4 1.15") and ap.mirrored and info.setpoint_timeout_s == 1.0
+        # PX4's SITL start script sets COM_OF_LOSS_T = 0.5 s x PX4_SIM_SPEED_FACTOR (sim seconds)
+        assert info.firmware.startswith("PX4 1.15") and ap.mirrored
+        assert info.setpoint_timeout_s == pytest.approx(0.5 * SPEED)
 
         def stream(mirrored: bool, sim_s: float) -> None:
             end = time.monotonic() + sim_s / SPEED
@@ -286,8 +288,9 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
     assert left
     t_left = gcs.snapshot().t_boot_s
     mode = gcs.mode()
-    print(f"killed companion: PX4 left OFFBOARD after {t_left - t_kill:.2f} s (COM_OF_LOSS_T 1 s) into {mode}")
-    assert t_left - t_kill < 3.0
+    loss_t = 0.5 * SPEED      # COM_OF_LOSS_T in SITL (sim s), see the sign test
+    print(f"killed companion: PX4 left OFFBOARD after {t_left - t_kill:.2f} s (COM_OF_LOSS_T {loss_t:g} s) into {mode}")
+    assert t_left - t_kill < loss_t + 2.0
     time.sleep(5.0 / SPEED)
     s = gcs.snapshot()
     assert s.armed and s.rel_alt_m > 20.0 and gcs.mode() != "OFFBOARD"

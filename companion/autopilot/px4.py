@@ -481,6 +481,11 @@ class PX4Autopilot:
             for t in self._tasks:
                 t.cancel()
             await asyncio.sleep(0)
+            # MAVSDK must be destroyed explicitly, systems and plugins with it (never by the GC)
+            self._offboard = self._telemetry = self._direct = self._system = None
+            if self._mavsdk is not None:
+                self._mavsdk.destroy()
+                self._mavsdk = None
 
         try:
             self._loop.call(_shutdown(), 5.0)
