@@ -20,7 +20,7 @@ import sys
 import time
 from dataclasses import asdict
 
-from .autopilot.base import (SEVERITY_ERROR, SEVERITY_WARNING, Action, AutopilotRefused, AutopilotState,
+from .autopilot.base import (SEVERITY_WARNING, Action, AutopilotRefused, AutopilotState,
                              Engagement)
 from .geo import enu_from_geodetic
 from .law import CoordinationLaw
@@ -89,6 +89,13 @@ class PX4Companion:
                                airspeed_trim_mps=info.airspeed_trim_mps, speed_commandable=info.speed_commandable,
                                lateral_accel_mirrored=self.ap.mirrored, params=info.params)
             self.say(f"ready ({info.firmware}); fallback: COM_OF_LOSS_T {info.setpoint_timeout_s:g} s")
+            obl = int(info.params.get("COM_OBL_RC_ACT", -1))
+            if obl in (0, 1, 2):
+                # measured on 1.15.4 SIH: a killed companion left the plane in POSCTL (straight on, no RC)
+                why = (f"COM_OBL_RC_ACT={obl}: after offboard loss PX4 goes to a manual-class mode (without RC "
+                       "the plane flies straight on); set 5 (Hold: loiter) or 3 (Return)")
+                self.logs.decision(None, "warning", None, why)
+                self.say("warning: " + why[:40], SEVERITY_WARNING)
             end = None if max_wall_s is None else time.monotonic() + max_wall_s
             while not self.stop_requested and (end is None or time.monotonic() < end):
                 st = self.ap.next_state(0.1)

@@ -96,6 +96,18 @@ def test_engagement_rules():
     assert not e2.operator_left
 
 
+def test_loiter_radius_error_from_a_flown_path():
+    from sitl.px4.demo import loiter_errors
+    rows = []
+    for k in range(200):                      # 100 s of a 104 m loiter about (30, -40), then a cruise
+        a = 0.12 * k * 0.5
+        rows.append((k * 0.5, 1, 30 + 104 * math.cos(a), -40 + 104 * math.sin(a), 0.0, 12.0, 0.12,
+                     "COLLISION_AVOIDANCE"))
+    rows += [(100 + k * 0.5, 1, float(k), 0.0, 0.0, 12.0, 0.0, "CRUISE") for k in range(20)]
+    (lo,) = loiter_errors(rows, 100.0)
+    assert lo["radius_error_m"] == pytest.approx(4.0, abs=0.05) and lo["rms_about_fit_m"] < 0.01
+
+
 def test_demo_without_px4_is_bad_input(tmp_path, capsys):
     from sitl.px4.demo import main
     old = os.environ.pop("ORBIT_PX4", None)

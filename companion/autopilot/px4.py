@@ -7,7 +7,9 @@ What is sent (measured on PX4 v1.15.4 SIH, see ../shared/px4/README.md): fixed-w
 **position + velocity (+ acceleration)** setpoints as a path; velocity-only or acceleration-only are
 not supported and never sent. Each tick (:func:`path_setpoint`):
 
-- the point: the aircraft's own local NED position, at the mission altitude (z; PX4's TECS holds it);
+- the point: the aircraft's own local NED position moved :data:`LOOKAHEAD_LOITER_RADII` loiter radii
+  ahead along the tangent (the same line; a point next to the aircraft is turned into a loiter
+  about it by PX4 whenever the height error is large), at the mission altitude (z; TECS holds it);
 - the velocity: the path tangent ``V (cos chi, sin chi, 0)`` in NED, ``chi = pi/2 - theta_ref``,
   ``theta_ref`` a reference course integrated from the law's ``omega`` on the autopilot clock and
   kept within :data:`COURSE_REF_MAX_ERR_RAD` of the measured course (a course loop: NPFG turns
@@ -82,9 +84,16 @@ STALL_S = 1.5
 TELEMETRY_RATE_HZ = 20.0
 #: below this ground speed the tangent uses this speed (PX4 needs a non-zero tangent)
 MIN_TANGENT_SPEED_MPS = 5.0
+#: PX4 1.15's fixed-wing position controller turns a POSITION setpoint into a LOITER about it (right-hand,
+#: NAV_LOITER_RAD) when the aircraft is within 2 x max(acceptance, loiter radius) of it and the height
+#: error exceeds 2 x FW_CLMBOUT_DIFF ("achieve altitude via loiter"): the point is therefore placed this
+#: many loiter radii ahead on the same line (the line, hence the path followed, is unchanged)
+LOOKAHEAD_LOITER_RADII = 3.0
+SETPOINT_LOG_PERIOD_S = 5.0
 #: LOCAL_POSITION_NED older than this (wall s) is not used for a setpoint
 NED_MAX_AGE_S = 0.3
-PARAMS_FLOAT = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_AIRSPD_TRIM", "COM_OF_LOSS_T", "NAV_LOITER_RAD")
+PARAMS_FLOAT = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_AIRSPD_TRIM", "COM_OF_LOSS_T", "NAV_LOITER_RAD",
+                "FW_CLMBOUT_DIFF", "NAV_ACC_RAD")
 PARAMS_INT = ("COM_OBL_RC_ACT", "COM_RCL_EXCEPT")
 
 
@@ -113,13 +122,16 @@ def is_offboard(custom_mode: int) -> bool:
 
 
 def path_setpoint(north_m: float, east_m: float, down_m: float, theta_ref_rad: float, speed_mps: float,
-                  omega_radps: float, mirrored: bool):
-    """((n, e, d), (vn, ve, vd), (an, ae, ad)): the path point, its tangent and its curvature
-    feed-forward for a turn at ``omega_radps`` (math sign: > 0 turns left) along course
-    ``theta_ref_rad`` (math angle, CCW from East). NED, SI."""
+                  omega_radps: float, mirrored: bool, lookahead_m: float = 0.0):
+    """((n, e, d), (vn, ve, vd), (an, ae, ad)): the path point (the given position moved
+    ``lookahead_m`` along the tangent: the same line), its tangent and its curvature feed-forward
+    for a turn at ``omega_radps`` (math sign: > 0 turns left) along course ``theta_ref_rad``
+    (math angle, CCW from East). NED, SI."""
     chi = math.pi / 2.0 - theta_ref_rad          # NED course, clockwise from North
     v = max(speed_mps, MIN_TANGENT_SPEED_MPS) if math.isfinite(speed_mps) else MIN_TANGENT_SPEED_MPS
     w = omega_radps if math.isfinite(omega_radps) else 0.0
+    north_m += lookahead_m * math.cos(chi)
+    east_m += lookahead_m * math.sin(chi)
     vel = (v * math.cos(chi), v * math.sin(chi), 0.0)
     # left normal of the NED course chi: (sin chi, -cos chi)
     a = v * w
@@ -212,6 +224,8 @@ class PX4Autopilot:
         self._last_cmd_wall: float | None = None
         self._streaming_offboard = False
         self.course_ref = CourseReference()
+        self.lookahead_m = LOOKAHEAD_LOITER_RADII * 80.0
+        self._sp_logged_t = -math.inf
         self.setpoints_sent = 0
         self.send_errors = 0
         self.stall_stops = 0
@@ -285,6 +299,8 @@ class PX4Autopilot:
         except Exception:  # noqa: BLE001 - unknown version: assume the measured one (mirrored)
             version = (1, 15, 4)
         self.mirrored = lateral_accel_mirrored(version) if self.mirror_override is None else self.mirror_override
+        self.lookahead_m = LOOKAHEAD_LOITER_RADII * max(abs(values.get("NAV_LOITER_RAD", 80.0)),
+                                                        values.get("NAV_ACC_RAD", 10.0), 10.0)
         obl = int(values.get("COM_OBL_RC_ACT", 0))
         loss_t = values["COM_OF_LOSS_T"]
         watchers = [self._watch_position(), self._watch_heartbeat(), self._watch_in_air(), self._watchdog()]
@@ -405,7 +421,13 @@ class PX4Autopilot:
             return
         # z: the mission height above home, in the local frame: d_now shifted by the height error
         down = ned[2] + (state.rel_alt_m - alt_m)
-        pos, vel, acc = path_setpoint(ned[0], ned[1], down, theta_ref, state.ground_speed_mps, omega, self.mirrored)
+        pos, vel, acc = path_setpoint(ned[0], ned[1], down, theta_ref, state.ground_speed_mps, omega, self.mirrored,
+                                      self.lookahead_m)
+        if state.t_s - self._sp_logged_t >= SETPOINT_LOG_PERIOD_S:
+            self._sp_logged_t = state.t_s
+            self.log("setpoint", "", t=state.t_s, ned=[round(x, 1) for x in ned], sp=[round(x, 1) for x in pos],
+                     vel=[round(x, 2) for x in vel], acc=[round(x, 3) for x in acc], rel_alt_m=state.rel_alt_m,
+                     mode=state.mode)
         yaw = math.degrees(math.atan2(vel[1], vel[0]))
         fut = self._loop.submit(self._offboard.set_position_velocity_acceleration_ned(
             PositionNedYaw(*pos, yaw), VelocityNedYaw(*vel, yaw), AccelerationNed(*acc)))
