@@ -102,7 +102,10 @@ class PX4Companion:
                 if st is None:
                     self._silence()
                     continue
-                self.step(st)
+                try:
+                    self.step(st)
+                except Exception as exc:  # noqa: BLE001 - one bad tick never stops the companion
+                    self.logs.decision(self.t, "internal_error", self._mode(), repr(exc))
         finally:
             self.close()
         return self.exit_code

@@ -95,6 +95,7 @@ NED_MAX_AGE_S = 0.3
 PARAMS_FLOAT = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_AIRSPD_TRIM", "COM_OF_LOSS_T", "NAV_LOITER_RAD",
                 "FW_CLMBOUT_DIFF", "NAV_ACC_RAD")
 PARAMS_INT = ("COM_OBL_RC_ACT", "COM_RCL_EXCEPT")
+PARAMS_REQUIRED = ("FW_R_LIM", "COM_OF_LOSS_T", "FW_AIRSPD_TRIM")
 
 
 class _Origin:
@@ -282,14 +283,14 @@ class PX4Autopilot:
         param = ParamAsync(system)
         values: dict[str, float] = {}
         for name in PARAMS_FLOAT + PARAMS_INT:
-            for _ in range(3):
+            for _ in range(3 if name in PARAMS_REQUIRED else 1):
                 try:
                     values[name] = float(await (param.get_param_float(name) if name in PARAMS_FLOAT
                                                 else param.get_param_int(name)))
                     break
                 except Exception:  # noqa: BLE001 - retried, then reported missing
                     await asyncio.sleep(0.3)
-        missing = [n for n in ("FW_R_LIM", "COM_OF_LOSS_T", "FW_AIRSPD_TRIM") if n not in values]
+        missing = [n for n in PARAMS_REQUIRED if n not in values]
         if missing:
             raise AutopilotRefused("no value for PX4 parameter " + ", ".join(missing))
         version = (0, 0, 0)
@@ -425,9 +426,9 @@ class PX4Autopilot:
                                       self.lookahead_m)
         if state.t_s - self._sp_logged_t >= SETPOINT_LOG_PERIOD_S:
             self._sp_logged_t = state.t_s
-            self.log("setpoint", "", t=state.t_s, ned=[round(x, 1) for x in ned], sp=[round(x, 1) for x in pos],
+            self.log("setpoint", "", ned=[round(x, 1) for x in ned], sp=[round(x, 1) for x in pos],
                      vel=[round(x, 2) for x in vel], acc=[round(x, 3) for x in acc], rel_alt_m=state.rel_alt_m,
-                     mode=state.mode)
+                     ap_mode=state.mode)
         yaw = math.degrees(math.atan2(vel[1], vel[0]))
         fut = self._loop.submit(self._offboard.set_position_velocity_acceleration_ned(
             PositionNedYaw(*pos, yaw), VelocityNedYaw(*vel, yaw), AccelerationNed(*acc)))
