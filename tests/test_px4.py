@@ -312,7 +312,7 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
 def test_three_aircraft_swarm(tmp_path):
     from sitl.px4.demo import main
     out = tmp_path / "swarm"
-    rc = main(["--out", str(out), "--speed-factor", str(SPEED), "--settle-s", "30", "--t-max-s", "700",
+    rc = main(["--out", str(out), "--speed-factor", str(SPEED), "--settle-s", "20", "--t-max-s", "700",
                "--no-plots", "--quiet"])
     s = json.loads((out / "summary.json").read_text())["run"]
     print("3-UAV PX4 swarm:", {k: s[k] for k in ("t_all_on_circle_s", "min_separation_m", "radius_error_rms_m",

@@ -257,9 +257,10 @@ def fit_circle(pts: list[tuple[float, float]]) -> tuple[float, float, float, flo
     return cx, cy, r, math.sqrt(sum(e * e for e in res) / n)
 
 
-def loiter_errors(rows, r_l_m: float, settle_s: float = 10.0) -> list[dict]:
+def loiter_errors(rows, r_l_m: float, settle_s: float = 10.0, min_arc_s: float = 20.0) -> list[dict]:
     """Per loiter (a run of INITIAL_LOITER or COLLISION_AVOIDANCE of one UAV, its first
-    ``settle_s`` dropped: the roll-in): fitted radius minus R_l, and the rms about the fit."""
+    ``settle_s`` dropped: the roll-in, and at least ``min_arc_s`` left: a short arc does not fix a
+    radius): fitted radius minus R_l, and the rms about the fit."""
     out = []
     by: dict[int, list] = {}
     for r in rows:
@@ -272,7 +273,7 @@ def loiter_errors(rows, r_l_m: float, settle_s: float = 10.0) -> list[dict]:
                 continue
             if seg:
                 pts = [(q[2], q[3]) for q in seg if q[0] - seg[0][0] >= settle_s]
-                f = fit_circle(pts)
+                f = fit_circle(pts) if seg[-1][0] - seg[0][0] >= settle_s + min_arc_s else None
                 if f is not None:
                     out.append({"id": uid, "state": seg[0][7], "t0_s": seg[0][0], "duration_s": round(seg[-1][0] - seg[0][0], 1),
                                 "radius_fit_m": round(f[2], 2), "radius_error_m": round(f[2] - r_l_m, 2),
