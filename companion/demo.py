@@ -195,7 +195,8 @@ class Swarm:
         d.mkdir(parents=True, exist_ok=True)
         f = open(d / "stderr.log", "a")
         self._logs.append(f)
-        cmd = [sys.executable, "-m", "companion.process", "--config", str(self.swarm_file), "--id", str(uid),
+        module = getattr(self.sitl, "companion_module", "companion.process")   # PX4: companion.px4_companion
+        cmd = [sys.executable, "-m", module, "--config", str(self.swarm_file), "--id", str(uid),
                "--autopilot", self.autopilot_uris[uid], "--log-dir", str(d), *(["--engage"] if self.engage else []),
                *(extra or [])]
         from sitl.ardupilot.launcher import die_with_parent    # no orphan companion if the demo is killed
@@ -328,8 +329,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--settle-s", type=real(0, 1e6, example="60"), default=60.0, help="stop this long after all are ON_CIRCLE (default 60)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--autopilot", choices=("imitation", "arduplane"), default="imitation",
-                   help="imitation: the JSBSim stand-in (default); arduplane: real ArduPlane SITL (sitl/ardupilot)")
+    p.add_argument("--autopilot", choices=("imitation", "arduplane", "px4"), default="imitation",
+                   help="imitation: the JSBSim stand-in (default); arduplane: real ArduPlane SITL (sitl/ardupilot); "
+                        "px4: real PX4 SIH SITL through MAVSDK (sitl/px4; --speedup = PX4_SIM_SPEED_FACTOR, use 3)")
+    p.add_argument("--px4", default=None, metavar="PATH", help="the px4-sitl launcher (default $ORBIT_PX4)")
     p.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
     p.add_argument("--fdm", choices=("jsbsim", "plane"), default="jsbsim",
                    help="with --autopilot arduplane: our JSBSim airframe (default) or ArduPilot's builtin plane")
@@ -365,14 +368,17 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise ConfigError("--speedup", f"must be > 0, got {args.speedup:g}", f"use e.g. {DEFAULT_SPEEDUP:g}")
     sc0 = load_scenario(args.scenario)
-    k = auto_scale(sc0) if args.scale is None else args.scale
+    px4 = getattr(args, "autopilot", "imitation") == "px4"
+    k = (1.0 if px4 else auto_scale(sc0)) if args.scale is None else args.scale   # PX4's SIH plane flies ~12 m/s
     if not (math.isfinite(k) and k > 0):
         raise ConfigError("--scale", f"must be > 0, got {k:g}", "leave it out for automatic scaling")
     sc = for_airframe(scale_scenario(sc0, k))
     a = sc.params.airframe
-    if a.v_min_mps < 12.0 or a.v_max_mps > 25.0:
+    lo, hi = (8.0, 14.0) if px4 else (12.0, 25.0)     # PX4 SIH plane: ~12 m/s, 13.7 at most
+    if a.v_min_mps < lo or a.v_max_mps > hi:
         raise ConfigError("airframe", f"[v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}] m/s (after scale {k:g}) "
-                          "is outside the SITL airframe's 12..25 m/s", "use --scale so the speeds fit 12..25 m/s")
+                          f"is outside the SITL airframe's {lo:g}..{hi:g} m/s",
+                          f"use --scale so the speeds fit {lo:g}..{hi:g} m/s")
     from .argcheck import out_dir
     from .scenario import check_starts
     warnings = check_starts(sc0)
@@ -381,10 +387,13 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "autopilot", "imitation") == "arduplane":
         from sitl.ardupilot.swarm import backend_factory
         backend = backend_factory(args.arduplane, args.fdm)   # ConfigError for a missing/bad binary
+    elif px4:
+        from sitl.px4.backend import backend_factory as px4_backend
+        backend = px4_backend(args.px4)
     out = out_dir(args.out, "--out")
     t_max = args.t_max_s or sc.sim.t_max_s
     console = Console(stderr=True, soft_wrap=True)   # no wrap at 80 columns when piped
-    flown_on = "JSBSim" if backend is None else f"real ArduPlane SITL ({args.fdm} physics)"
+    flown_on = "JSBSim" if backend is None else ("real PX4 SIH SITL" if px4 else f"real ArduPlane SITL ({args.fdm} physics)")
     console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on {flown_on}, scale k={k:g} "
                   f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m at "
                   f"{sc.params.coordination.nominal_turn_fraction:g} omega_max), "
@@ -404,7 +413,7 @@ def run(args: argparse.Namespace) -> int:
         prog.update(t, f"{txt} sep {best[0]:.0f} m")
 
     if backend is not None:
-        console.print(f"on real ArduPlane SITL, physics {args.fdm}: takeoff first, t = 0 at the handover")
+        console.print(f"on {flown_on}: takeoff first, t = 0 at the handover")
     interrupted = False
     swarm = Swarm(sc, out, speedup=args.speedup, backend=backend)
     try:
@@ -438,7 +447,8 @@ def run(args: argparse.Namespace) -> int:
     summary["run"]["truth_samples_course_rate_over_1p1_omega_max"] = sum(
         1 for r in rows if r[7] and abs(r[6]) > 1.1 * w_max)
     summary["run"]["scenario"] = sc.name
-    summary["run"]["source"] = "jsbsim+companions" if backend is None else f"arduplane-{args.fdm}+companions"
+    summary["run"]["source"] = ("jsbsim+companions" if backend is None else
+                                "px4-sih+companions" if px4 else f"arduplane-{args.fdm}+companions")
     summary["run"]["scale_k"] = k
     summary["run"]["speedup_requested"] = args.speedup
     summary["run"]["speedup_achieved"] = round(rtf, 2)

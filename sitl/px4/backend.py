@@ -1,0 +1,173 @@
+"""PX4 SITL as a backend of :class:`companion.demo.Swarm` (``orbit demo --autopilot px4``): the same
+monitoring API as :class:`sitl.jsbsim.server.SitlServer` and ``sitl.ardupilot.swarm.ArduPlaneSwarm``
+(``vehicles[i].uav_id``, ``vehicles[i].truth``, ``t_s``, ``error``, ``achieved_speedup``, ``build()``,
+``start()``, ``stop()``, ``truth.csv`` in ``out_dir``), plus ``companion_module``: the companions are
+``companion.px4_companion``. ``build()`` starts one PX4 per UAV (sitl/px4/harness.py) and a thread
+that takes them all off; ``t_s`` is 0 until every aircraft holds after its takeoff (the handover),
+then PX4 time since (estimated as wall time x the speed factor)."""
+from __future__ import annotations
+
+import csv
+import math
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from companion.geo import enu_from_geodetic, geodetic_from_enu
+from companion.params import ConfigError
+
+from .harness import GcsLink, Px4Instance, Px4Missing, find_px4
+
+
+@dataclass
+class _Truth:
+    uav_id: int
+    x_m: float = math.nan
+    y_m: float = math.nan
+    theta_rad: float = 0.0
+    v_mps: float = 0.0
+    omega_radps: float = 0.0
+    mode: str = "?"
+    companion_state: str = ""
+
+
+@dataclass
+class _Vehicle:
+    uav_id: int
+    truth: _Truth
+
+
+class Px4Backend:
+    companion_module = "companion.px4_companion"
+
+    def __init__(self, scenario, launcher: Path, out_dir, speed_factor: float, sample_s: float = 0.5):
+        ids = [u.id for u in scenario.uavs]
+        if ids != list(range(1, len(ids) + 1)):
+            raise ConfigError("uavs[].id", f"PX4 SITL instance i has sysid i+1: ids must be 1..{len(ids)}",
+                              "number the UAVs 1, 2, 3 ...")
+        self.sc, self.out_dir, self.k, self.sample_s = scenario, Path(out_dir), speed_factor, sample_s
+        self.work = Path(tempfile.mkdtemp(prefix="orbit-px4-"))
+        self.instances = []
+        for i, u in enumerate(scenario.uavs):
+            lat, lon, _ = geodetic_from_enu(u.x_m, u.y_m, 0.0, scenario.origin)
+            self.instances.append(Px4Instance(launcher, i, self.work / f"px4_{i}", lat, lon, speed_factor))
+        self.autopilot_uris = {u.id: inst.companion_uri for u, inst in zip(scenario.uavs, self.instances)}
+        self.vehicles = [_Vehicle(u.id, _Truth(u.id)) for u in scenario.uavs]
+        self.gcs: list[GcsLink] = []
+        self.error: str | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._t0_wall: float | None = None
+        self._csv_file = None
+
+    @property
+    def t_s(self) -> float:
+        return 0.0 if self._t0_wall is None else (time.monotonic() - self._t0_wall) * self.k
+
+    @property
+    def achieved_speedup(self) -> float:
+        return self.k
+
+    def build(self) -> "Px4Backend":
+        for inst in self.instances:
+            inst.start()
+            self.gcs.append(GcsLink(inst))
+        self._thread = threading.Thread(target=self._run, daemon=True, name="px4-backend")
+        self._thread.start()
+        return self
+
+    def start(self) -> "Px4Backend":
+        return self
+
+    def _run(self) -> None:
+        try:
+            errors: list[str] = []
+
+            def one(g):
+                try:
+                    g.take_off(self.sc.mission_alt_m, 240.0)
+                except Exception as exc:  # noqa: BLE001
+                    errors.append(f"UAV {g.sysid}: {exc}")
+
+            ths = [threading.Thread(target=one, args=(g,)) for g in self.gcs]
+            for th in ths:
+                th.start()
+            for th in ths:
+                th.join()
+            if errors:
+                raise RuntimeError("; ".join(errors))
+            end = time.monotonic() + 240.0
+            while not all(g.mode() == "AUTO.LOITER" and g.snapshot().rel_alt_m > 0.7 * self.sc.mission_alt_m
+                          for g in self.gcs):
+                if time.monotonic() > end or self._stop.is_set():
+                    raise RuntimeError("not every aircraft finished its takeoff in 240 s")
+                self._update()
+                time.sleep(0.2)
+            self._t0_wall = time.monotonic()
+            self._csv_file = open(self.out_dir / "truth.csv", "w", newline="")
+            w = csv.writer(self._csv_file)
+            w.writerow(["t", "id", "x", "y", "theta", "v", "omega", "state"])
+            next_t = 0.0
+            while not self._stop.is_set():
+                self._update()
+                t = self.t_s
+                if t >= next_t:
+                    for v in self.vehicles:
+                        tr = v.truth
+                        if math.isfinite(tr.x_m):
+                            w.writerow([f"{next_t:.3f}", tr.uav_id, f"{tr.x_m:.3f}", f"{tr.y_m:.3f}",
+                                        f"{tr.theta_rad:.5f}", f"{tr.v_mps:.3f}", f"{tr.omega_radps:.5f}",
+                                        tr.companion_state])
+                    self._csv_file.flush()
+                    next_t += self.sample_s
+                time.sleep(0.02)
+        except Exception as exc:  # noqa: BLE001 - reported through .error, as the other backends do
+            self.error = str(exc)
+
+    def _update(self) -> None:
+        cx, cy = self.sc.params.circle.center_m
+        now = time.monotonic()
+        for v, g in zip(self.vehicles, self.gcs):
+            s = g.snapshot()
+            if not math.isfinite(s.lat_deg):
+                continue
+            x, y, _ = enu_from_geodetic(s.lat_deg, s.lon_deg, 0.0, self.sc.origin)
+            th = math.atan2(s.vn_mps, s.ve_mps)
+            tr = v.truth
+            last = getattr(tr, "_last", None)
+            if last is not None and s.t_boot_s > last[0]:
+                tr.omega_radps = math.remainder(th - last[1], 2 * math.pi) / (s.t_boot_s - last[0])
+            if last is None or s.t_boot_s - last[0] >= 0.2:
+                tr._last = (s.t_boot_s, th)          # noqa: SLF001 - the course a moment ago
+            tr.x_m, tr.y_m, tr.theta_rad, tr.v_mps = x - cx, y - cy, th, math.hypot(s.vn_mps, s.ve_mps)
+            tr.mode = g.mode()
+            tr.companion_state = s.orb_state if tr.mode == "OFFBOARD" else ""
+        del now
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(10.0)
+        for g in self.gcs:
+            g.close()
+        for inst in self.instances:
+            inst.stop()
+        if self._csv_file is not None:
+            self._csv_file.close()
+            self._csv_file = None
+        import shutil
+        shutil.rmtree(self.work, ignore_errors=True)
+
+
+def backend_factory(px4: str | None):
+    """For :class:`companion.demo.Swarm`'s ``backend``: resolves the launcher now (ConfigError)."""
+    try:
+        launcher = find_px4(px4)
+    except Px4Missing as exc:
+        raise ConfigError("--px4", str(exc), "set ORBIT_PX4 or --px4 to the px4-sitl launcher") from None
+
+    def make(scenario, out_dir, speedup, sample_s):
+        return Px4Backend(scenario, launcher, out_dir, speedup, sample_s)
+    return make
