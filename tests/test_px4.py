@@ -3,7 +3,7 @@ points at ``px4-sitl`` (skipped with the reason otherwise).
 
 Real-binary tests share one airborne aircraft (instance 5, sysid 6; ports 14545/14585/18575) and fly,
 in order: the lateral-acceleration sign, one companion end to end (OFFBOARD, ON_CIRCLE), the
-operator leaving OFFBOARD, a killed companion. Then the 3-UAV swarm through ``sitl.px4.demo``.
+operator leaving OFFBOARD, a killed companion. Then the 3-UAV swarm: ``orbit demo --autopilot px4`` (via ``sitl.px4.demo``).
 """
 from __future__ import annotations
 
@@ -312,7 +312,8 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
 def test_three_aircraft_swarm(tmp_path):
     from sitl.px4.demo import main
     out = tmp_path / "swarm"
-    rc = main(["--out", str(out), "--speed-factor", str(SPEED), "--settle-s", "20", "--t-max-s", "700",
+    # orbit demo --autopilot px4 on the bundled PX4 scenario, plus the loiters' radius errors
+    rc = main(["--out", str(out), "--speedup", str(SPEED), "--settle-s", "20", "--t-max-s", "700",
                "--no-plots", "--quiet"])
     s = json.loads((out / "summary.json").read_text())["run"]
     print("3-UAV PX4 swarm:", {k: s[k] for k in ("t_all_on_circle_s", "min_separation_m", "radius_error_rms_m",
@@ -320,3 +321,4 @@ def test_three_aircraft_swarm(tmp_path):
     assert s["samples_below_safety_distance"] == 0 and s["min_separation_m"] >= s["safety_distance_m"]
     assert s["converged"], s
     assert rc == 0
+    assert s["source"] == "px4-sih+companions" and s["loiter_radius_error_max_m"] is not None

@@ -3,8 +3,9 @@ monitoring API as :class:`sitl.jsbsim.server.SitlServer` and ``sitl.ardupilot.sw
 (``vehicles[i].uav_id``, ``vehicles[i].truth``, ``t_s``, ``error``, ``achieved_speedup``, ``build()``,
 ``start()``, ``stop()``, ``truth.csv`` in ``out_dir``), plus ``companion_module``: the companions are
 ``companion.px4_companion``. ``build()`` starts one PX4 per UAV (sitl/px4/harness.py) and a thread
-that takes them all off; ``t_s`` is 0 until every aircraft holds after its takeoff (the handover),
-then PX4 time since (estimated as wall time x the speed factor)."""
+that takes them all off; each companion (``--engage``) asks for OFFBOARD once its own aircraft is out
+of its takeoff; ``t_s`` is 0 until every aircraft has finished its takeoff, then PX4 time since
+(estimated as wall time x the speed factor), and the truth is recorded from then on."""
 from __future__ import annotations
 
 import csv
@@ -71,6 +72,10 @@ class Px4Backend:
         return self.k
 
     def build(self) -> "Px4Backend":
+        self._csv_file = open(self.out_dir / "truth.csv", "w", newline="")
+        self._csv = csv.writer(self._csv_file)
+        self._csv.writerow(["t", "id", "x", "y", "theta", "v", "omega", "state"])
+        self._csv_file.flush()
         for inst in self.instances:
             inst.start()
             self.gcs.append(GcsLink(inst))
@@ -99,16 +104,15 @@ class Px4Backend:
             if errors:
                 raise RuntimeError("; ".join(errors))
             end = time.monotonic() + 240.0
-            while not all(g.mode() == "AUTO.LOITER" and g.snapshot().rel_alt_m > 0.7 * self.sc.mission_alt_m
+            # done: out of AUTO.TAKEOFF and near the mission height (its companion may have engaged already)
+            while not all(g.mode() not in ("AUTO.TAKEOFF", "?") and g.snapshot().rel_alt_m > 0.7 * self.sc.mission_alt_m
                           for g in self.gcs):
                 if time.monotonic() > end or self._stop.is_set():
                     raise RuntimeError("not every aircraft finished its takeoff in 240 s")
                 self._update()
                 time.sleep(0.2)
             self._t0_wall = time.monotonic()
-            self._csv_file = open(self.out_dir / "truth.csv", "w", newline="")
-            w = csv.writer(self._csv_file)
-            w.writerow(["t", "id", "x", "y", "theta", "v", "omega", "state"])
+            w = self._csv
             next_t = 0.0
             while not self._stop.is_set():
                 self._update()
@@ -143,7 +147,7 @@ class Px4Backend:
                 tr._last = (s.t_boot_s, th)          # noqa: SLF001 - the course a moment ago
             tr.x_m, tr.y_m, tr.theta_rad, tr.v_mps = x - cx, y - cy, th, math.hypot(s.vn_mps, s.ve_mps)
             tr.mode = g.mode()
-            tr.companion_state = s.orb_state if tr.mode == "OFFBOARD" else ""
+            tr.companion_state = s.orb_state     # the companion's last ORB_ST ("" after its -1: disengaged)
         del now
 
     def stop(self) -> None:
