@@ -20,7 +20,7 @@ import pytest
 import yaml
 
 from companion.autopilot.base import Action, AutopilotState, Engagement
-from companion.autopilot.px4 import (CourseReference, is_offboard, lateral_accel_mirrored, path_setpoint,
+from companion.autopilot.px4_setpoints import (CourseReference, is_offboard, lateral_accel_mirrored, path_setpoint,
                                      px4_mode_name)
 
 PX4 = os.environ.get("ORBIT_PX4")

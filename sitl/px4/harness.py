@@ -150,7 +150,7 @@ class Truth:
 def px4_mode(custom_mode: int | None) -> str:
     if custom_mode is None:
         return "?"
-    from companion.autopilot.px4 import px4_mode_name   # the same decoding as the companion's
+    from companion.autopilot.px4_setpoints import px4_mode_name   # the same decoding as the companion's
     return px4_mode_name(custom_mode)
 
 
