@@ -674,6 +674,8 @@ class Companion:
         Sent when the circle changes or its centre moved ``REPOSITION_MOVE_FRACTION * R_l`` (at most
         once a second), and refreshed every ``guidance.reposition_period_s``."""
         fb = self.law.fallback_loiter(own, FALLBACK_LOOKAHEAD_S)
+        if not all(math.isfinite(v) for v in fb[:3]):
+            return    # never send a non-finite command: the real ArduPlane SITL aborts on NaN arguments
         last = self.fallback_sent
         if last is not None and t - self.fallback_sent_t < 1.0:
             return
