@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """N_max: the largest N the kinematic simulator brings onto the circle from a ring of starts.
 
-    python tools/nmax.py [--safety-distance-m 30] [--clearance-c 2] [--n-max 60]
+    python tools/nmax.py [--safety-distance-m 30] [--clearance-c 2] [--n-max 60] [--nominal-turn-fraction 1.0]
 
 For each N, N UAVs start evenly on a ring (each heading straight in; the ring grows with N so
 Assumption 1 holds) with the paper's parameters; the run counts when every UAV is on the circle
@@ -37,10 +37,15 @@ def main() -> int:
     ap.add_argument("--clearance-c", type=float, default=2.0)
     ap.add_argument("--n-max", type=int, default=60)
     ap.add_argument("--t-max-s", type=float, default=8000.0)
+    ap.add_argument("--nominal-turn-fraction", type=float, default=None,
+                    help="loiters planned at this fraction of omega_max (default: the law's default, 0.8; "
+                         "1.0 = the paper's ideal)")
     a = ap.parse_args()
     coord = {"clearance_c": a.clearance_c}
     if a.safety_distance_m is not None:
         coord["safety_distance_m"] = a.safety_distance_m
+    if a.nominal_turn_fraction is not None:
+        coord["nominal_turn_fraction"] = a.nominal_turn_fraction
     params = LawParams.from_dicts(AIRFRAME, {"radius_m": 1000.0}, coord)
     best = 1
     for n in range(2, a.n_max + 1):
