@@ -311,3 +311,39 @@ def test_that_a_cut_too_short_for_the_watchdog_but_past_the_override_re_joins(tm
     dec = decisions(tmp_path / "uav1")
     assert any(d["event"] == "telemetry_gap" for d in dec), [d["event"] for d in dec if d["event"] != "command_ack"]
     assert r.rejoin_s is not None and r.converged and r.min_sep_m >= r.safety_distance_m
+
+
+# ----------------------------------------------------------------------------- an under-turning airframe
+
+def _fit_circle(pts):
+    import numpy as np
+    a = np.array([[2 * x, 2 * y, 1.0] for x, y in pts])
+    b = np.array([x * x + y * y for x, y in pts])
+    cx, cy, c = np.linalg.lstsq(a, b, rcond=None)[0]
+    return math.sqrt(c + cx * cx + cy * cy)
+
+
+@pytest.mark.parametrize("wind_mps", [0.0, 5.0])
+def test_that_an_airframe_turning_75_percent_still_flies_the_planned_circles(tmp_path, wind_mps):
+    # the imitation set to turn like ArduPilot's `plane` model (SIM_TURN_EFF 0.75): the law's nominal
+    # rate and the learnt bank->turn efficiency keep loiters, arrival and the circle on plan
+    sc = scenario(uavs=[{"id": 1, "x_m": 1200.0, "y_m": 0.0, "theta_deg": 150.0}],
+                  **({"wind": {"speed_mps": wind_mps, "from_deg": 200.0}} if wind_mps else {}))
+    with Swarm(sc, tmp_path, speedup=10.0, sitl_kwargs={"params": {"SIM_TURN_EFF": 0.75}}) as s:
+        res = fly(s, 400.0, 60.0)
+    assert not res["dead"]
+    rows = [r for r in read_trajectory(tmp_path / "truth.csv") if r[0] <= res["t_end_s"]]
+    r_l, r_o = sc.params.r_l_m, sc.params.circle.radius_m
+    loiter = [r for r in rows if r[7] == "INITIAL_LOITER"]
+    assert len(loiter) > 20
+    radius = _fit_circle([(r[2], r[3]) for r in loiter if r[0] > loiter[0][0] + 8.0])
+    on = [r for r in rows if r[7] == "ON_CIRCLE"]
+    assert on, "never reached the circle"
+    arrival = math.hypot(on[0][2], on[0][3]) - r_o
+    steady = [math.hypot(r[2], r[3]) - r_o for r in on if r[0] > on[0][0] + 30.0]
+    rms = math.sqrt(sum(e * e for e in steady) / len(steady))
+    print(f"turn efficiency 0.75, wind {wind_mps:g} m/s: loiter {radius:.1f} m for R_l {r_l:.0f} m, "
+          f"arrival {arrival:+.1f} m, on circle rms {rms:.2f} m")
+    assert abs(radius - r_l) <= 0.10 * r_l
+    assert abs(arrival) <= 0.10 * r_l
+    assert rms <= 3.0
