@@ -173,6 +173,8 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
     if sysid is not None and int(sysid[1]) != cfg.vehicle_id and r.found_sysid == cfg.vehicle_id:
         add("SYSID_UNIQUE", FAIL, f"{sysid[0]} {int(sysid[1])} != vehicle.id {cfg.vehicle_id}",
             f"set {sysid[0]} to the companion config's vehicle.id")
+    elif sysid is not None and int(sysid[1]) == cfg.vehicle_id == r.found_sysid:
+        add("SYSID_UNIQUE", PASS, f"{sysid[0]} {int(sysid[1])} = vehicle.id, and it answers under that id")
     need_bank = cfg.required_bank_deg()
     if "ROLL_LIMIT_DEG" in p:
         rl = p["ROLL_LIMIT_DEG"]

@@ -384,3 +384,37 @@ def test_that_the_companion_never_engages_a_disarmed_aircraft_on_the_ground(tmp_
                                                                  mu.mavlink.MAV_CMD_DO_REPOSITION)):
             sent.append(msg.get_type())
     assert not sent, f"the companion commanded a parked aircraft: {sent[:5]}"
+
+
+@needs_arduplane
+def test_that_preflight_reads_mav_sysid_from_arduplane_4_7_and_passes_the_sysid_check(tmp_path):
+    import subprocess
+
+    from companion.demo import swarm_dict
+    from sitl.ardupilot.launcher import ArduPlaneProcess, InstanceBlock, InstanceSpec, default_plane_parm, \
+        resolve_binary
+
+    binary = resolve_binary(BIN)
+    block = InstanceBlock(1)
+    ap = ArduPlaneProcess(binary, InstanceSpec(1, block.base, 1, (47.397742, 8.545594, 488.0, 0.0), tmp_path / "ap",
+                                               "plane", [default_plane_parm(binary)], 5.0))
+    cfg = tmp_path / "swarm.yaml"
+    cfg.write_text(yaml.safe_dump(swarm_dict(scenario(ONE), {1: f"tcp:127.0.0.1:{ap.spec.mavlink_tcp_port}"},
+                                             "relay:127.0.0.1:9")))
+    try:
+        ap.start()
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        r = subprocess.run([sys.executable, "-m", "companion.cli", "preflight", "--swarm", str(cfg), "--listen-s", "0",
+                            "--timeout-s", "30"], capture_output=True, text=True, timeout=120,
+                           env=dict(os.environ, COLUMNS="200"))
+        took = time.monotonic() - t0
+    finally:
+        ap.stop()
+        block.release()
+    out = r.stdout
+    print(out, f"preflight took {took:.1f} s")
+    lines = [line for line in out.splitlines() if "SYSID_UNIQUE" in line]
+    assert lines and all("PASS" in line for line in lines), lines
+    assert any("MAV_SYSID 1" in line for line in lines), lines      # the 4.7 name, read
+    assert not any("parameters not read" in line and "SYSID" in line for line in out.splitlines())
