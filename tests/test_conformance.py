@@ -286,9 +286,12 @@ def interrogate(uri: str, sysid: int, alive=lambda: True, ready_timeout_s: float
         mark = len(link.frames)
         link.c.mav.param_request_list_send(sysid, 1)
         quiet_until = time.monotonic() + 3.0
+        hard_end = time.monotonic() + 60.0    # ArduPlane re-sends a PARAM_VALUE whenever a value changes
         seen: set[int] = set()
         count = None
-        while time.monotonic() < quiet_until:
+        while time.monotonic() < min(quiet_until, hard_end):
+            if count is not None and seen >= set(range(count)):
+                break
             n = len(link.frames)
             link.pump(0.2)
             for _, m in link.frames[n:]:
