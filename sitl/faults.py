@@ -5,8 +5,8 @@ sim time, and is scored on what the safety promise says: every UAV on the circle
 pair closer than the safety distance (SITL truth, every sample), commanding stops within 1 s of a
 link cut or a stall (no stale setpoint reaches the autopilot afterwards), and the companion re-joins
 (engages a fresh law) after the fault. Durations are **sim seconds** (the SITL runs ``speedup``
-times real time: a 6 s stall is ``6 / speedup`` s of SIGSTOP, a 1 s peer latency ``1000 / speedup``
-ms in the relay).
+times real time: a 1 s peer latency is ``1000 / speedup`` ms in the relay), except a stall, which is
+a real-time event of the companion process: ``stall`` sizes are wall seconds of SIGSTOP.
 
 Faults (``Fault.kind``, ``Fault.value``):
 
@@ -14,7 +14,7 @@ Faults (``Fault.kind``, ``Fault.value``):
 - ``peer_loss`` (fraction 0..1) and ``latency`` (s): the peer relay drops / delays every delivery.
 - ``link_cut`` (s): the autopilot link of UAV 1 is silent both ways for that long (UDP proxy).
 - ``kill_restart`` (s): ``kill -9`` of UAV 1's companion, restarted that long after.
-- ``stall`` (s): SIGSTOP of UAV 1's companion for that long, then SIGCONT.
+- ``stall`` (wall s): SIGSTOP of UAV 1's companion for that long, then SIGCONT.
 - ``gust`` (m/s): the whole run in that wind with Dryden turbulence severity 3.
 
 ``python tools/fault_campaign.py`` runs the matrix (see its ``--help``).
@@ -266,9 +266,11 @@ def _inject(s, fault: Fault, proxy, speedup: float) -> float | None:
         p.wait(5)
         return t + fault.value
     if fault.kind == "stall":
+        # a process stall is a real-time event: ``value`` wall seconds (``value * speedup`` of sim time),
+        # which the companion must detect on its own wall clock
         s.procs[VICTIM].send_signal(signal.SIGSTOP)
         s._stall_t0 = t
-        return t + fault.value
+        return t + fault.value * speedup
     return None
 
 

@@ -51,11 +51,18 @@ def main(argv=None) -> int:
                 at_s = random.Random(seed * 1000 + hash(kind) % 997).uniform(40.0, 160.0)
                 jobs.append((seed, kind, value, round(at_s, 1), str(out / f"{kind}-{value:g}-s{seed}"), a.n, a.speedup))
     rows, t0 = [], time.monotonic()
+    partial = open(out / "faults.partial.csv", "w", newline="")
+    pw = None
     with ProcessPoolExecutor(a.workers) as ex:
         futs = [ex.submit(_job, j) for j in jobs]
         for k, f in enumerate(as_completed(futs), 1):
             r = f.result()
             rows.append(r)
+            if pw is None:
+                pw = csv.DictWriter(partial, fieldnames=list(r))
+                pw.writeheader()
+            pw.writerow(r)
+            partial.flush()                 # an interrupted campaign keeps every finished run
             el = time.monotonic() - t0
             print(f"[{k}/{len(jobs)}] {r['kind']} {r['value']:g} seed {r['seed']}: "
                   f"{'ok' if r['ok'] else 'NOT OK'} min sep {r['min_sep_m']} m, converged {r['converged']}"
