@@ -126,8 +126,12 @@ class TlogWriter:
 class AutopilotLink:
     """One connection to the autopilot ``target_sysid`` (component 1), sending as ``own_sysid``/191."""
 
-    def __init__(self, uri: str, own_sysid: int, target_sysid: int | None = None, tlog_path: str | None = None):
+    def __init__(self, uri: str, own_sysid: int, target_sysid: int | None = None, tlog_path: str | None = None,
+                 observe_all: bool = False):
+        """``observe_all``: no lock, every valid frame passes (a read-only diagnostic, e.g. preflight,
+        that must see an autopilot answering under another system id). Never for commanding."""
         spec = parse_autopilot_uri(uri)
+        self.observe_all = observe_all
         self.uri = uri
         self.own_sysid = own_sysid
         self.target_sysid = own_sysid if target_sysid is None else target_sysid
@@ -195,6 +199,8 @@ class AutopilotLink:
 
     def _accepts(self, m, addr) -> bool:
         """The lock: only the target autopilot's frames, from the address of its first heartbeat."""
+        if self.observe_all:
+            return True
         if self.locked_address is None:
             if not is_autopilot_heartbeat(m, self.target_sysid):
                 self._count("before_lock")

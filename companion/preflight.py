@@ -72,7 +72,7 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
     from .link import AutopilotLink, is_autopilot_heartbeat, mavlink
 
     r = Readout(vehicle_id)
-    link = AutopilotLink(uri, own_sysid=vehicle_id, target_sysid=vehicle_id)
+    link = AutopilotLink(uri, own_sysid=vehicle_id, target_sysid=vehicle_id, observe_all=True)   # sees every sysid
     try:
         t0 = time.monotonic()
         next_hb = next_req = 0.0
