@@ -86,6 +86,16 @@ def priority_key(anchor_x_m: float, anchor_y_m: float, uav_id: int, doc_tie_m: f
     return (bucket, -heading, uav_id)
 
 
+def circle_angle(j: PeerState) -> float | None:
+    """Where a peer counts on the circle: its polar angle once on it, its slot when committed to its
+    final approach (where it will be on arrival), None otherwise."""
+    if j.mode is Mode.ON_CIRCLE:
+        return math.atan2(j.y_m, j.x_m)
+    if j.mode is Mode.FINAL_APPROACH and math.isfinite(j.slot_rad):
+        return j.slot_rad
+    return None
+
+
 def visible(own_x_m: float, own_y_m: float, peers: Iterable[PeerState], range_m: float,
             own_id: int | None = None) -> list[PeerState]:
     """The peers within detection range (ourselves excluded); the others are not seen."""
@@ -260,11 +270,8 @@ class CoordinationLaw:
         for j in visible(x, y, peers, self.p.detection_range_m, self.uav_id):
             if math.hypot(j.x_m - x, j.y_m - y) < self._guard_m:
                 return False
-            if j.mode is Mode.ON_CIRCLE:
-                bj = math.atan2(j.y_m, j.x_m)
-            elif j.mode is Mode.FINAL_APPROACH and math.isfinite(j.slot_rad):
-                bj = j.slot_rad
-            else:
+            bj = circle_angle(j)
+            if bj is None:
                 continue
             if in_arc_behind(bj, beta, self.p.clearance_rad) or in_arc_behind(beta, bj, ahead):
                 return False
@@ -410,13 +417,8 @@ class CoordinationLaw:
         out = []
         arc = self.p.clearance_rad
         for j in seen:
-            if j.mode is Mode.ON_CIRCLE:
-                beta = math.atan2(j.y_m, j.x_m)
-            elif j.mode is Mode.FINAL_APPROACH and math.isfinite(j.slot_rad):
-                beta = j.slot_rad
-            else:
-                continue
-            if in_arc_behind(beta, alpha_arr, arc):
+            beta = circle_angle(j)
+            if beta is not None and in_arc_behind(beta, alpha_arr, arc):
                 out.append(j.uav_id)
         return out
 
