@@ -281,13 +281,18 @@ class CoordinationLaw:
         """Arc length to the nearest visible peer ahead on the circle (inf: none)."""
         beta = math.atan2(y, x)
         best = math.inf
-        for j in visible(x, y, self._peers, self.p.detection_range_m, self.uav_id):
-            if j.mode is not Mode.ON_CIRCLE:
+        r2 = self.p.detection_range_m ** 2
+        on = Mode.ON_CIRCLE
+        for j in self._peers:          # every tick on the circle: no intermediate list (see visible())
+            if j.mode is not on or j.uav_id == self.uav_id:
+                continue
+            dx, dy = j.x_m - x, j.y_m - y
+            if dx * dx + dy * dy > r2:
                 continue
             d = wrap_2pi(math.atan2(j.y_m, j.x_m) - beta)
-            if 0.0 < d < math.pi:
-                best = min(best, d * self.p.circle.radius_m)
-        return best
+            if 0.0 < d < math.pi and d < best:
+                best = d
+        return best * self.p.circle.radius_m
 
     def _begin_loiter(self, x: float, y: float, th: float, lp: tuple[float, float]) -> None:
         m = self.m
