@@ -105,7 +105,16 @@ def visible(own_x_m: float, own_y_m: float, peers: Iterable[PeerState], range_m:
 
 
 class CoordinationLaw:
-    """One UAV's instance of the law. Create one per UAV; call :meth:`update` every guidance tick."""
+    """One UAV's instance of the law. Create one per UAV; call :meth:`update` every guidance tick.
+
+    ``coordination.strategy: fast`` makes the instance a :class:`companion.fast.FastLaw` (the hook:
+    this class's decisions, the ``paper`` strategy, are untouched by it)."""
+
+    def __new__(cls, uav_id: int, params: LawParams):
+        if cls is CoordinationLaw and params.coordination.strategy == "fast":
+            from .fast import FastLaw
+            return super().__new__(FastLaw)
+        return super().__new__(cls)
 
     def __init__(self, uav_id: int, params: LawParams):
         self.uav_id = uav_id

@@ -91,6 +91,16 @@ def _from_mapping(cls, path: str, data: Any, converters: Mapping[str, Any], requ
     return cls(**kwargs)
 
 
+#: the coordination strategies ``coordination.strategy`` accepts
+STRATEGIES = ("paper", "fast")
+
+
+def _strategy(path: str, value: Any) -> str:
+    if value not in STRATEGIES:
+        raise ConfigError(path, f"unknown strategy {value!r}", "use one of: " + ", ".join(STRATEGIES))
+    return value
+
+
 # ----------------------------------------------------------------------------- parameters
 
 
@@ -182,10 +192,17 @@ class Coordination:
     #: rate between omega_nom and omega_max is authority left to correct what a real airframe
     #: really flies (1.0 = the paper's ideal kinematics, no authority left)
     nominal_turn_fraction: float = 0.8
+    #: ``paper`` (the paper's law, the default) or ``fast`` (companion/fast.py: the shorter start
+    #: turn, following on a shared corridor, speed chosen to meet a free slot; README "The law")
+    strategy: str = "paper"
+    #: ``fast`` only: loiters and the final arc (radius R_l) are flown at the speed that turns at
+    #: this fraction of omega_max, at most v_max (and never below v_c)
+    fast_arc_turn_fraction: float = 0.96
 
     @classmethod
     def from_dict(cls, data: Any, path: str = "coordination") -> "Coordination":
         conv: dict[str, Any] = {f.name: _positive for f in fields(cls)}
+        conv["strategy"] = _strategy
         for name in ("leave_tolerance_rad", "dp_tolerance_m", "fcp_tolerance_m", "loop_tolerance_rad",
                      "doc_tie_m", "block_hysteresis_m", "design_wind_mps"):
             conv[name] = _non_negative
@@ -194,6 +211,10 @@ class Coordination:
             raise ConfigError(f"{path}.nominal_turn_fraction",
                               f"must be in (0, 1] (a fraction of omega_max), got {out.nominal_turn_fraction:g}",
                               "use 0.8 (20 % of the turn rate kept to correct errors), or 1.0 for the paper's ideal")
+        if out.fast_arc_turn_fraction > 1.0:
+            raise ConfigError(f"{path}.fast_arc_turn_fraction",
+                              f"must be in (0, 1] (a fraction of omega_max), got {out.fast_arc_turn_fraction:g}",
+                              "use 0.96, or lower to keep more turn authority")
         if out.clearance_c <= 1.0:
             raise ConfigError(f"{path}.clearance_c", f"must be > 1 (the paper's condition), got {out.clearance_c:g}",
                               "use 2.0, the paper's conservative value")

@@ -118,7 +118,7 @@ class OrbitMessage:
 
     def peer_state(self) -> PeerState:
         return PeerState(self.uav_id, self.x_m, self.y_m, self.theta_rad, self.mode,
-                         self.anchor_x_m, self.anchor_y_m, self.slot_rad)
+                         self.anchor_x_m, self.anchor_y_m, self.slot_rad, self.v_mps)
 
 
 @dataclass(frozen=True, slots=True)

@@ -45,6 +45,8 @@ class PeerState:
       ``alpha(t)``), valid in FINAL_APPROACH and ON_CIRCLE; for a UAV still on its final
       approach it is ``alpha_arr - (path still to fly) / R_o``: where it would be had it already
       arrived. NaN otherwise.
+    - ``v_mps``: its speed (the message's ``V_MPS``, its ground speed); NaN when unknown. Only the
+      ``fast`` strategy reads it (to follow a UAV ahead on its corridor no faster than it flies).
     """
 
     uav_id: int
@@ -55,6 +57,7 @@ class PeerState:
     anchor_x_m: float
     anchor_y_m: float
     slot_rad: float
+    v_mps: float = float("nan")
 
 
 @dataclass(frozen=True, slots=True)

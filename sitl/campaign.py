@@ -48,10 +48,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-from companion.params import ConfigError, LawParams, check_keys
+from companion.params import STRATEGIES, ConfigError, LawParams, check_keys  # STRATEGIES: paper, fast
 
-STRATEGIES = ("paper",)
-PLANNED_STRATEGIES = ("fast",)
+PLANNED_STRATEGIES: tuple[str, ...] = ()
 
 #: spec keys that are per-case parameters: number | "lo-hi" | [list], and their defaults
 PARAM_DEFAULTS: dict[str, Any] = {
@@ -111,8 +110,9 @@ class Spec:
     source: dict = field(default_factory=dict)
 
     def sweeps(self) -> list[dict[str, Any]]:
-        """One dict per combination of the swept (list) parameters ({} when nothing is swept)."""
-        keys = [k for k, v in self.params.items() if isinstance(v, list)]
+        """One dict per combination of the swept (list) parameters ({} when nothing is swept); the
+        strategy is not among them: every swarm is flown by each strategy listed."""
+        keys = [k for k, v in self.params.items() if isinstance(v, list) and k != "strategy"]
         return [dict(zip(keys, combo)) for combo in itertools.product(*(self.params[k] for k in keys))] or [{}]
 
 
@@ -219,7 +219,8 @@ def law_params(case: dict) -> LawParams:
         {"v_c_mps": v_c, "v_min_mps": case["v_min_frac"] * v_c, "v_max_mps": case["v_max_frac"] * v_c,
          "omega_max_radps": case["omega_max_radps"], "r_uav_m": case["r_uav_m"]},
         {"radius_m": case["radius_m"]},
-        {"clearance_c": case["clearance_c"], "safety_distance_m": case["safety_distance_m"]})
+        {"clearance_c": case["clearance_c"], "safety_distance_m": case["safety_distance_m"],
+         "strategy": case["strategy"] if isinstance(case.get("strategy"), str) else "paper"})
 
 
 def _draw(rng: random.Random, key: str, v: Any) -> Any:
@@ -229,7 +230,9 @@ def _draw(rng: random.Random, key: str, v: Any) -> Any:
 
 
 def make_cases(spec: Spec) -> list[dict]:
-    """The campaign's cases, deterministic for the spec: ``runs`` per sweep combination.
+    """The campaign's cases, deterministic for the spec: ``runs`` per sweep combination, each swarm
+    once per strategy listed (the same parameters and starts, consecutive cases: strategies are
+    compared on the same swarms, and a time-limited campaign has flown each about equally).
 
     Parameters are drawn until they make a valid law (``R_o >= R_l``, safety distance >= 2 r_uav)
     whose capacity admits the drawn ``N`` (``N <= n_frac_cap N_cap``).
@@ -265,11 +268,12 @@ def make_cases(spec: Spec) -> list[dict]:
                                       last.fix or "widen the ranges")
                 raise ConfigError("n", "no drawn parameters admit the requested N within n_frac_cap of the "
                                   "circle's capacity", "lower n, raise radius_m or n_frac_cap")
-            case["case"] = k
             case["seed"] = rng.randrange(2 ** 31)
             case.update(dt_turn_rad=spec.dt_turn_rad, t_max_s=spec.t_max_s, settle_s=spec.settle_s,
                         stall_loops=spec.stall_loops)
-            cases.append(case)
+            strategies = spec.params["strategy"]
+            for st in (strategies if isinstance(strategies, list) else [strategies]):
+                cases.append(dict(case, strategy=st, case=len(cases)))
             k += 1
     return cases
 
@@ -583,7 +587,7 @@ def add_arguments(p) -> None:
                           ("r_uav_m", "UAV radius")):
         p.add_argument("--" + key.replace("_", "-"), dest=key,
                        help=f"{helptext}: a number, a range lo-hi or a sweep a,b,c; default {PARAM_DEFAULTS[key]}")
-    p.add_argument("--strategy", help="coordination strategy, or a sweep a,b: paper (fast: not built yet); default paper")
+    p.add_argument("--strategy", help="coordination strategy, or both: paper, fast or paper,fast (each swarm flown by each); default paper")
     p.add_argument("--n-frac-cap", dest="n_frac_cap", help="N at most this fraction of the capacity; default 0.6")
     p.add_argument("--dt-turn-rad", dest="dt_turn_rad", help="step as turn per step: dt = this / omega_max; default 0.02")
     p.add_argument("--nmax-c", dest="nmax_c", help="also fly the ring N_max for these c values, e.g. 1.5,2,3")

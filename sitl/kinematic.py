@@ -224,7 +224,8 @@ class _Peers(Sequence):
                 self._list = []
             else:
                 ids, xs, ys, ths, cmds = self._src
-                self._list = [PeerState(ids[i], xs[i], ys[i], ths[i], c.mode, c.anchor_x_m, c.anchor_y_m, c.slot_rad)
+                self._list = [PeerState(ids[i], xs[i], ys[i], ths[i], c.mode, c.anchor_x_m, c.anchor_y_m, c.slot_rad,
+                                        c.v_mps)
                               for i, c in enumerate(cmds)]
         return self._list
 

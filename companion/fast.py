@@ -1,0 +1,415 @@
+"""The ``fast`` coordination strategy (issue 12): the paper's law, with its geometry and its safety
+gates kept, made faster by four rules. Pure like :mod:`companion.law` (no I/O, no clock).
+
+``CoordinationLaw(uav_id, params)`` returns a :class:`FastLaw` when ``coordination.strategy`` is
+``fast``. What changes against the paper's law (README "The law" gives each rule and why it is safe):
+
+1. **Speed.** Straight legs (cruise, the final approach's straight) at ``v_max`` (or slower, rule 3);
+   loiters and the final arc, still ground circles of radius ``R_l``, at
+   ``v_arc = min(v_max, fast_arc_turn_fraction * omega_max * R_l)`` (never below ``v_c``).
+2. **The shorter start turn.** At its second tick (when the peers' messages are in) a UAV in its
+   initial loiter switches to the *left* loiter circle through its pose when that reaches the
+   radial line to the centre sooner, the left circle keeps the circle's safety margin and it
+   stays ``2 R_l + s`` (centre to centre) from both loiter circles through every visible peer's
+   pose. Its anchor is then that circle's Leave Point.
+3. **Speed for a free slot.** In cruise the UAV flies the fastest speed in ``[v_min, v_max]`` at
+   which the clearance rule, predicted at its Decision Point from the peers' slots (on the circle
+   they move at ``omega_c``), will be free, with the separation guard free ahead at arrival; in a
+   clearance loop at the Decision Point, the fastest loop speed in ``[v_min, v_arc]`` that brings it
+   back to the Decision Point as a free slot passes. The Decision Point's clearance rule itself is
+   the paper's, unchanged: the prediction only picks the speed.
+4. **Follow, don't yield.** A peer ahead on the same radial corridor, flying the same way (cruise
+   or final approach), at least ``2 R_l + 2 s + hysteresis`` ahead, does not block the corridor:
+   the UAV follows it, never faster than it flies. Any other peer blocks as in the paper.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from .geometry import TWO_PI, dist_point_segment, corridor_segment, in_arc_behind, leave_point, wrap_2pi, wrap_pi
+from .law import _LEAVE_WINDOW_RAD, NAN, CoordinationLaw, Memory, circle_angle, priority_key, visible
+from .params import LawParams
+from .types import Command, Mode, OwnState, PeerState
+
+#: speeds tried by the slot prediction, from the fastest down
+_SPEED_STEPS = 16
+#: the start turn switches to the left circle only when that saves this much path (m)
+_TURN_SAVING_M = 1.0
+#: a peer followed on the corridor may be this far off our radial line (in loiter radii)
+_FOLLOW_LATERAL_RL = 0.5
+#: and its course within this of ours (rad) while it cruises
+_FOLLOW_HEADING_RAD = 0.3
+
+
+def left_leave_point(cx_m: float, cy_m: float, r_l_m: float) -> tuple[float, float] | None:
+    """Point of the counter-clockwise loiter circle about ``(cx, cy)`` where the velocity points at
+    the origin (the mirror of :func:`companion.geometry.leave_point`); None when the origin is on or
+    inside the circle."""
+    d = math.hypot(cx_m, cy_m)
+    if d <= r_l_m:
+        return None
+    a = math.atan2(-cy_m, -cx_m) - math.acos(r_l_m / d)
+    return cx_m + r_l_m * math.cos(a), cy_m + r_l_m * math.sin(a)
+
+
+def left_loiter_centre(x_m: float, y_m: float, theta_rad: float, r_l_m: float) -> tuple[float, float]:
+    """Centre of the counter-clockwise loiter circle through ``(x, y)`` with heading ``theta``."""
+    return x_m - r_l_m * math.sin(theta_rad), y_m + r_l_m * math.cos(theta_rad)
+
+
+@dataclass
+class FastMemory(Memory):
+    """The paper law's memory plus what the fast rules keep."""
+
+    ccw: bool = False              # the loiter circle being flown turns left (counter-clockwise)
+    turn_chosen: bool = False      # the start turn's side is decided
+    t_start: float = NAN
+    following: tuple[int, ...] = ()
+
+
+class FastLaw(CoordinationLaw):
+    """The ``fast`` strategy. Same interface, same memory snapshot/restore as the paper's law."""
+
+    def __init__(self, uav_id: int, params: LawParams):
+        super().__init__(uav_id, params)
+        self.m = FastMemory()
+        a, k = params.airframe, params.coordination
+        self._v_max = a.v_max_mps
+        self._v_min = a.v_min_mps
+        self._v_arc = max(a.v_c_mps, min(a.v_max_mps, k.fast_arc_turn_fraction * a.omega_max_radps * params.r_l_m))
+        s = params.safety_distance_m
+        # two right loiter circles begun this far apart on one line are disjoint by s (rule 4)
+        self._follow_gap_m = 2.0 * params.r_l_m + 2.0 * s + k.block_hysteresis_m
+        self._follow_lateral_m = _FOLLOW_LATERAL_RL * params.r_l_m
+        self._circle_clear_m = 2.0 * params.r_l_m + s + k.block_hysteresis_m
+        r_o = params.circle.radius_m
+        self._ahead_rad = self._guard_m / r_o
+        # prediction margin behind the arrival point: a quarter of the final arc, plus the safety distance
+        self._predict_rad = params.clearance_rad + (0.25 * params.l_a_m + s) / r_o
+
+    # ------------------------------------------------------------------ main entry
+
+    def update(self, own: OwnState, peers: Sequence[PeerState], t_s: float) -> Command:
+        m = self.m
+        x, y, th = own.x_m, own.y_m, own.theta_rad
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(t_s)):
+            return self._out(self._v_c, -self._w_nom, False)
+        self._own_v = own.v_mps if (math.isfinite(own.v_mps) and own.v_mps > 0.0) else self._v_c
+        self._peers = peers
+        transitioned = False
+        if not m.started:
+            self._start(x, y, th, peers, t_s)
+            m.t_start = t_s
+            transitioned = True
+        dth = abs(wrap_pi(th - m.last_theta)) if math.isfinite(m.last_theta) else 0.0
+        m.last_theta = th
+        m.lead_m = own.v_mps * (t_s - m.last_t) if math.isfinite(m.last_t) and t_s > m.last_t else 0.0
+        m.last_t = t_s
+
+        mode = m.mode
+        if mode is Mode.INITIAL_LOITER:
+            if m.exiting:
+                return self._fly_out(x, y, th, transitioned)
+            if not m.turn_chosen and t_s > m.t_start:
+                transitioned = self._choose_turn(x, y, th, peers) or transitioned
+            e = wrap_pi(math.atan2(-y, -x) - th)   # bearing to the centre minus heading
+            tol = self.p.coordination.leave_tolerance_rad
+            if m.ccw:   # turning left, e falls
+                hit = -_LEAVE_WINDOW_RAD <= e <= tol
+                arm = e > tol or e < -_LEAVE_WINDOW_RAD
+            else:       # turning right, e grows
+                hit = -tol <= e <= _LEAVE_WINDOW_RAD
+                arm = e < -tol or e > _LEAVE_WINDOW_RAD
+            if not m.leave_armed:
+                if arm:
+                    m.leave_armed = True
+            elif hit:
+                m.turn_chosen = True
+                self._fast_decide(x, y, t_s, "leave point reached")
+                return self._command(x, y, th, t_s, True)
+            return self._out(self._v_arc, self._loiter_dir(x, y, th, self._own_v), transitioned)
+
+        if mode is Mode.COLLISION_AVOIDANCE:
+            m.turned += dth
+            if m.turned >= TWO_PI - self.p.coordination.loop_tolerance_rad:
+                m.ca_loops += 1
+                m.turned -= TWO_PI
+                self._fast_decide(x, y, t_s, f"loop {m.ca_loops} complete", at_loop_end=True)
+                return self._command(x, y, th, t_s, True)
+            return self._command(x, y, th, t_s, transitioned)
+
+        if mode is Mode.CRUISE:
+            m.anchor_x, m.anchor_y = x, y
+            before = m.mode
+            self._fast_decide(x, y, t_s, None)
+            return self._command(x, y, th, t_s, transitioned or m.mode is not before)
+
+        if mode is Mode.FINAL_APPROACH:
+            m.anchor_x, m.anchor_y = x, y
+            if not m.fa_turning:
+                if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
+                    m.fa_turning = True
+                    m.ccw = False
+                    m.turned = 0.0
+                    ph, r_l = m.line_phi, self.p.r_l_m
+                    m.loiter_cx = self.p.d_fcp_m * math.cos(ph) - r_l * math.sin(ph)
+                    m.loiter_cy = self.p.d_fcp_m * math.sin(ph) + r_l * math.cos(ph)
+                    m.reason = "final cruise point reached: final turn"
+                    transitioned = True
+            else:
+                m.turned += dth
+                if m.turned >= self.p.psi_rad - self.p.coordination.loop_tolerance_rad:
+                    m.mode = Mode.ON_CIRCLE
+                    m.reason = "arrival point reached"
+                    return self._command(x, y, th, t_s, True)
+            return self._command(x, y, th, t_s, transitioned)
+
+        return self._command(x, y, th, t_s, transitioned)  # ON_CIRCLE
+
+    def fallback_loiter(self, own: OwnState, lookahead_s: float) -> tuple[float, float, float, bool]:
+        out = super().fallback_loiter(own, lookahead_s)
+        m = self.m
+        if m.ccw and m.mode in (Mode.INITIAL_LOITER, Mode.COLLISION_AVOIDANCE) and not m.exiting \
+                and math.isfinite(m.loiter_cx):
+            return m.loiter_cx, m.loiter_cy, self.p.r_l_m, True
+        return out
+
+    # ------------------------------------------------------------------ rule 2: the start turn
+
+    def _begin_loiter(self, x: float, y: float, th: float, lp: tuple[float, float]) -> None:
+        super()._begin_loiter(x, y, th, lp)
+        self.m.ccw = False
+        self.m.turn_chosen = False
+
+    def _choose_turn(self, x: float, y: float, th: float, peers: Sequence[PeerState]) -> bool:
+        """Rule 2: switch to the left loiter circle when it is shorter and clear. True if switched."""
+        m = self.m
+        m.turn_chosen = True
+        r_l = self.p.r_l_m
+        # the right circle flown so far (its centre fixed since the start) and its Leave Point
+        lp_r = leave_point(m.loiter_cx, m.loiter_cy, r_l)
+        if lp_r is None:
+            return False
+        arc_r = wrap_2pi(th - math.atan2(-lp_r[1], -lp_r[0]))
+        cost_r = r_l * arc_r + math.hypot(*lp_r)
+        cl = left_loiter_centre(x, y, th, r_l)
+        if math.hypot(*cl) < self._clear_centre_m + self.p.coordination.dp_tolerance_m:
+            return False          # the left circle would come within s of the objective circle
+        lp_l = left_leave_point(cl[0], cl[1], r_l)
+        if lp_l is None:
+            return False
+        arc_l = wrap_2pi(math.atan2(-lp_l[1], -lp_l[0]) - th)
+        cost_l = r_l * arc_l + math.hypot(*lp_l)
+        if not cost_l + _TURN_SAVING_M < cost_r:
+            return False
+        clear2 = self._circle_clear_m ** 2
+        for j in visible(x, y, peers, self.p.detection_range_m, self.uav_id):
+            if j.mode is Mode.ON_CIRCLE:
+                continue
+            if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.theta_rad)):
+                return False
+            sj, cj = math.sin(j.theta_rad), math.cos(j.theta_rad)
+            for cx, cy in ((j.x_m + r_l * sj, j.y_m - r_l * cj), (j.x_m - r_l * sj, j.y_m + r_l * cj)):
+                if (cx - cl[0]) ** 2 + (cy - cl[1]) ** 2 < clear2:
+                    return False
+        m.ccw = True
+        m.loiter_cx, m.loiter_cy = cl
+        m.anchor_x, m.anchor_y = lp_l
+        e = wrap_pi(math.atan2(-y, -x) - th)
+        tol = self.p.coordination.leave_tolerance_rad
+        m.leave_armed = not (-_LEAVE_WINDOW_RAD <= e < -tol)
+        m.reason = "initial loiter: left turn (shorter)"
+        return True
+
+    # ------------------------------------------------------------------ decisions
+
+    def _fast_decide(self, x: float, y: float, t_s: float, why: str | None, at_loop_end: bool = False) -> None:
+        """The paper's decision (law.py ``_decide``) with rule 4 in the corridor test and the
+        final approach flown at v_arc."""
+        m = self.m
+        seen = visible(x, y, self._peers, self.p.detection_range_m, self.uav_id)
+        margin = self._hyst_m if (m.mode is Mode.COLLISION_AVOIDANCE and m.ca_cause == "corridor") else 0.0
+        if m.mode is Mode.INITIAL_LOITER or at_loop_end:
+            ax, ay = m.anchor_x, m.anchor_y
+        else:
+            ax, ay = x, y
+        at_dp = at_loop_end and m.ca_cause == "clearance"
+        blockers = self.yielding_to(ax, ay, seen, margin)
+        if blockers:
+            self._enter_ca(x, y, "corridor", blockers,
+                           f"{why + ': ' if why else ''}corridor blocked by {', '.join(map(str, blockers))}")
+            return
+        dist = math.hypot(x, y)
+        if at_dp or dist - m.lead_m <= self.p.d_dp_m + self.p.coordination.dp_tolerance_m:
+            phi = m.line_phi if math.isfinite(m.line_phi) else math.atan2(y, x)
+            alpha_arr = phi + self.p.arrival_offset_rad
+            occupied = self.occupying(alpha_arr, seen)
+            if occupied:
+                self._enter_ca(x, y, "clearance", occupied,
+                               f"decision point: clearance blocked by {', '.join(map(str, occupied))}")
+                return
+            m.mode = Mode.FINAL_APPROACH
+            m.line_phi = phi
+            m.fa_turning = False
+            m.turned = 0.0
+            m.blockers = ()
+            remaining = max(0.0, dist - self.p.d_fcp_m) + self.p.l_a_m
+            m.slot_t0 = t_s + remaining / self._v_arc
+            m.slot_alpha0 = alpha_arr
+            m.reason = f"decision point: clearance free, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
+            return
+        if m.mode is not Mode.CRUISE:
+            if not math.isfinite(m.line_phi):
+                m.line_phi = math.atan2(y, x)
+            m.mode = Mode.CRUISE
+            m.blockers = ()
+            m.reason = (why + ": " if why else "") + "corridor free: cruise"
+
+    def _enter_ca(self, x: float, y: float, cause: str, blockers: list[int], reason: str) -> None:
+        fresh = self.m.mode not in (Mode.INITIAL_LOITER, Mode.COLLISION_AVOIDANCE)
+        super()._enter_ca(x, y, cause, blockers, reason)
+        if fresh:
+            self.m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
+
+    def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
+        """The paper's yielding rule, except that a peer followed on the corridor (rule 4) never blocks."""
+        d_fcp = self.p.d_fcp_m
+        thr = self._block_m + margin_m
+        mine = corridor_segment(ax, ay, d_fcp)
+        my_key = None
+        out = []
+        follow = []
+        for j in seen:
+            if j.mode is Mode.ON_CIRCLE:
+                continue
+            jx, jy = j.anchor_x_m, j.anchor_y_m
+            if not (math.isfinite(jx) and math.isfinite(jy)):
+                continue
+            if dist_point_segment(jx, jy, *mine) >= thr:
+                continue
+            if self._followable(ax, ay, j):
+                follow.append(j.uav_id)
+                continue
+            theirs = corridor_segment(jx, jy, d_fcp)
+            if dist_point_segment(ax, ay, *theirs) < thr:
+                if my_key is None:
+                    my_key = priority_key(ax, ay, self.uav_id, self.p.coordination.doc_tie_m)
+                if priority_key(jx, jy, j.uav_id, self.p.coordination.doc_tie_m) > my_key:
+                    continue
+            out.append(j.uav_id)
+        self.m.following = tuple(follow) if not out else ()
+        return out
+
+    def _followable(self, ax: float, ay: float, j: PeerState) -> bool:
+        """Rule 4: j flies straight in ahead of us on our radial line (or is in its final approach
+        from it), the same way, far enough ahead that two loiters begun now would be disjoint."""
+        if j.mode is not Mode.CRUISE and j.mode is not Mode.FINAL_APPROACH:
+            return False
+        d_me = math.hypot(ax, ay)
+        if d_me <= 0.0:
+            return False
+        ux, uy = -ax / d_me, -ay / d_me                 # our inbound direction
+        along = (j.x_m - ax) * ux + (j.y_m - ay) * uy   # how far ahead of us j is, along our line
+        lateral = abs((j.x_m - ax) * uy - (j.y_m - ay) * ux)
+        if lateral > self._follow_lateral_m or along < self._follow_gap_m:
+            return False
+        if math.hypot(j.x_m - ax, j.y_m - ay) < self._follow_gap_m:
+            return False
+        if j.mode is Mode.CRUISE and abs(wrap_pi(j.theta_rad - math.atan2(uy, ux))) > _FOLLOW_HEADING_RAD:
+            return False
+        return True
+
+    # ------------------------------------------------------------------ rule 3: speed for a free slot
+
+    def _traffic(self) -> list[float]:
+        """Where every peer heard counts on the circle now (polar angle or committed slot). Every
+        message heard, not only the visible ones: the speed is an optimisation, never a safety gate."""
+        out = []
+        for j in self._peers:
+            if j.uav_id != self.uav_id:
+                b = circle_angle(j)
+                if b is not None:
+                    out.append(b)
+        return out
+
+    def _slot_free_after(self, traffic: list[float], t_go_s: float, alpha_arr: float, t_fa_s: float) -> bool:
+        """Will the clearance rule be free ``t_go_s`` from now (peers on the circle and committed slots
+        moving at omega_c), and the guard ahead of the arrival point free ``t_fa_s`` later?"""
+        w_c = self.p.omega_circle_radps
+        arc = self._predict_rad
+        ahead = self._ahead_rad
+        for b in traffic:
+            bj = b + w_c * t_go_s
+            if in_arc_behind(bj, alpha_arr, arc) or in_arc_behind(alpha_arr, bj + w_c * t_fa_s, ahead):
+                return False
+        return True
+
+    def _fastest_free(self, dist_m: float, hi: float, lo: float) -> float:
+        """The fastest speed in [lo, hi] reaching the Decision Point (``dist_m`` away) as a free slot
+        passes; ``hi`` when none does (or nothing is on the circle)."""
+        m = self.m
+        traffic = self._traffic()
+        if not traffic or not math.isfinite(m.line_phi):
+            return hi
+        alpha_arr = m.line_phi + self.p.arrival_offset_rad
+        t_fa = (self.p.d_dp_m - self.p.d_fcp_m + self.p.l_a_m) / self._v_arc
+        for i in range(_SPEED_STEPS):
+            cand = hi - (hi - lo) * i / (_SPEED_STEPS - 1)
+            if self._slot_free_after(traffic, dist_m / cand, alpha_arr, t_fa):
+                return cand
+        return hi
+
+    def _cruise_speed(self, x: float, y: float) -> float:
+        d_go = math.hypot(x, y) - self.p.d_dp_m - self.p.coordination.dp_tolerance_m
+        v = self._fastest_free(d_go, self._v_max, self._v_min) if d_go > 0.0 else self._v_max
+        return self._follow_cap(v)
+
+    def _loop_speed(self) -> float:
+        m = self.m
+        if m.ca_cause != "clearance":
+            return self._v_arc
+        left = max(0.0, TWO_PI - m.turned) * self.p.r_l_m
+        return self._fastest_free(left, self._v_arc, self._v_min)
+
+    def _follow_cap(self, v: float) -> float:
+        if not self.m.following:
+            return v
+        for j in self._peers:
+            if j.uav_id in self.m.following:
+                vj = j.v_mps if math.isfinite(j.v_mps) else self._v_min
+                if vj < v:
+                    v = vj
+        return max(self._v_min, v)
+
+    # ------------------------------------------------------------------ commands
+
+    def _loiter_dir(self, x: float, y: float, th: float, v: float) -> float:
+        """The loiter turn rate about the memory's circle, clockwise or (``ccw``) counter-clockwise."""
+        m = self.m
+        if not m.ccw:
+            return self._loiter(x, y, th, v)
+        r_l = self.p.r_l_m
+        dx, dy = x - m.loiter_cx, y - m.loiter_cy
+        r = math.hypot(dx, dy)
+        if not math.isfinite(r) or r < 1e-6:
+            return self._w
+        k = self.p.coordination
+        desired = math.atan2(dy, dx) + math.pi / 2 + math.atan(k.k_radial * (r - r_l) / r_l)
+        return self._clamp_w(v / r_l + k.k_heading_radps * wrap_pi(desired - th))
+
+    def _command(self, x: float, y: float, th: float, t_s: float, transitioned: bool) -> Command:
+        m = self.m
+        mode = m.mode
+        v = self._own_v
+        if mode is Mode.INITIAL_LOITER:
+            return self._out(self._v_arc, self._loiter_dir(x, y, th, v), transitioned)
+        if mode is Mode.COLLISION_AVOIDANCE:
+            return self._out(self._loop_speed(), self._loiter_dir(x, y, th, v), transitioned)
+        if mode is Mode.CRUISE:
+            return self._out(self._cruise_speed(x, y), self._line_follow(x, y, th, m.line_phi), transitioned)
+        if mode is Mode.FINAL_APPROACH:
+            w = self._loiter(x, y, th, v) if m.fa_turning else self._line_follow(x, y, th, m.line_phi)
+            return self._out(self._v_arc, w, transitioned, t_s)
+        return super()._command(x, y, th, t_s, transitioned)
