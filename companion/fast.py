@@ -87,7 +87,9 @@ class FastLaw(CoordinationLaw):
         r_o = params.circle.radius_m
         self._ahead_rad = self._guard_m / r_o
         # prediction margin behind the arrival point: a quarter of the final arc, plus the safety distance
-        self._predict_rad = params.clearance_rad + (0.25 * params.l_a_m + s) / r_o
+        pad = (0.25 * params.l_a_m + s) / r_o
+        self._predict_rad = params.clearance_rad + 2.0 * pad
+        self._pad_rad = pad
 
     # ------------------------------------------------------------------ main entry
 
@@ -292,6 +294,8 @@ class FastLaw(CoordinationLaw):
             if self._followable(ax, ay, j):
                 follow.append(j.uav_id)
                 continue
+            if self._passes_clear(ax, ay, j):
+                continue
             theirs = corridor_segment(jx, jy, d_fcp)
             if dist_point_segment(ax, ay, *theirs) < thr:
                 if my_key is None:
@@ -321,28 +325,100 @@ class FastLaw(CoordinationLaw):
             return False
         return True
 
+    # ------------------------------------------------------------------ rule 5: predicted passing
+
+    def _track(self, x: float, y: float, v: float, committed: bool, turning: bool) -> list[tuple]:
+        """The nominal future of a UAV flying straight in along its radial line at ``v``, then its final
+        arc (a disc of radius l_a about its FCP), then on the circle (gone): pieces
+        ``(t0_s, t1_s, x0, y0, vx, vy, radius_m, reach_m)``, ``reach_m`` being how far a loop it may
+        begin there can take it (2 R_l before its Decision Point, 0 once ``committed`` to its final
+        approach: that never loops). ``turning``: already in its final arc here."""
+        p = self.p
+        v = max(v, p.airframe.v_min_mps)
+        arc_s = p.l_a_m / v
+        if turning:
+            return [(0.0, arc_s, x, y, 0.0, 0.0, p.l_a_m, 0.0)]
+        d = math.hypot(x, y)
+        t_f = max(0.0, d - p.d_fcp_m) / v
+        ux, uy = -x / d, -y / d
+        fx, fy = x + ux * v * t_f, y + uy * v * t_f
+        arc = (t_f, t_f + arc_s, fx, fy, 0.0, 0.0, p.l_a_m, 0.0)
+        if committed:
+            return [(0.0, t_f, x, y, ux * v, uy * v, 0.0, 0.0), arc]
+        t_dp = max(0.0, d - p.d_dp_m) / v
+        return [(0.0, t_dp, x, y, ux * v, uy * v, 0.0, 2.0 * p.r_l_m),
+                (t_dp, t_f, x + ux * v * t_dp, y + uy * v * t_dp, ux * v, uy * v, 0.0, 0.0), arc]
+
+    def _passes_clear(self, ax: float, ay: float, j: PeerState) -> bool:
+        """Rule 5: j flies straight in (cruise or final approach) and, at the speeds both fly now, the
+        two stay apart by the reach of the loops either may still begin (2 R_l each before its
+        Decision Point, none in a final approach) plus s and the hysteresis, until one is on the
+        circle. Then j does not block: the prediction is re-made every tick, and should a speed
+        change or a loop break it, the paper's rule takes over while the two are still that far
+        apart, so any loop then begun is clear of the other by s."""
+        if j.mode is not Mode.CRUISE and j.mode is not Mode.FINAL_APPROACH:
+            return False
+        if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.v_mps)):
+            return False
+        p = self.p
+        d_j = math.hypot(j.x_m, j.y_m)
+        if math.hypot(ax, ay) <= p.d_fcp_m or d_j <= 0.0:
+            return False
+        fa = j.mode is Mode.FINAL_APPROACH
+        mine = self._track(ax, ay, self._own_v, False, False)
+        theirs = self._track(j.x_m, j.y_m, j.v_mps, fa, fa and d_j <= p.d_fcp_m + 1.0)
+        base = p.safety_distance_m + self._hyst_m
+        for (a0, a1, ax0, ay0, avx, avy, ar, ae) in mine:
+            for (b0, b1, bx0, by0, bvx, bvy, br, be) in theirs:
+                t0, t1 = max(a0, b0), min(a1, b1)
+                if t1 < t0:
+                    continue
+                # relative position at t0, and its rate
+                rx = (ax0 + avx * (t0 - a0)) - (bx0 + bvx * (t0 - b0))
+                ry = (ay0 + avy * (t0 - a0)) - (by0 + bvy * (t0 - b0))
+                dvx, dvy = avx - bvx, avy - bvy
+                dv2 = dvx * dvx + dvy * dvy
+                tc = 0.0 if dv2 <= 0.0 else min(max(-(rx * dvx + ry * dvy) / dv2, 0.0), t1 - t0)
+                if math.hypot(rx + dvx * tc, ry + dvy * tc) - ar - br < base + ae + be:
+                    return False
+        return True
+
     # ------------------------------------------------------------------ rule 3: speed for a free slot
 
-    def _traffic(self) -> list[float]:
-        """Where every peer heard counts on the circle now (polar angle or committed slot). Every
-        message heard, not only the visible ones: the speed is an optimisation, never a safety gate."""
+    def _traffic(self) -> list[tuple[float, float]]:
+        """Where every peer heard counts on the circle: ``(angle now, from when)`` pairs, the angle
+        moving at omega_c; ``from when`` (s from now) is 0 for a peer on the circle or committed (its
+        polar angle or slot), and for a peer cruising in, the time it reaches its own Decision Point
+        (its slot as it would get it at its speed now). Every message heard, not only the visible
+        ones: the speed is an optimisation, never a safety gate."""
         out = []
+        p = self.p
+        w_c = p.omega_circle_radps
         for j in self._peers:
-            if j.uav_id != self.uav_id:
-                b = circle_angle(j)
-                if b is not None:
-                    out.append(b)
+            if j.uav_id == self.uav_id:
+                continue
+            b = circle_angle(j)
+            if b is not None:
+                out.append((b, 0.0))
+            elif j.mode is Mode.CRUISE and math.isfinite(j.v_mps) and j.v_mps > 0.0:
+                d = math.hypot(j.x_m, j.y_m)
+                t_arr = (max(0.0, d - p.d_fcp_m)) / j.v_mps + p.l_a_m / self._v_arc
+                out.append((math.atan2(j.y_m, j.x_m) + p.arrival_offset_rad - w_c * t_arr,
+                            max(0.0, d - p.d_dp_m) / j.v_mps))
         return out
 
-    def _slot_free_after(self, traffic: list[float], t_go_s: float, alpha_arr: float, t_fa_s: float) -> bool:
+    def _slot_free_after(self, traffic: list[tuple[float, float]], t_go_s: float, alpha_arr: float,
+                         t_fa_s: float) -> bool:
         """Will the clearance rule be free ``t_go_s`` from now (peers on the circle and committed slots
         moving at omega_c), and the guard ahead of the arrival point free ``t_fa_s`` later?"""
         w_c = self.p.omega_circle_radps
         arc = self._predict_rad
         ahead = self._ahead_rad
-        for b in traffic:
+        for b, t_from in traffic:
+            if t_go_s < t_from:
+                continue
             bj = b + w_c * t_go_s
-            if in_arc_behind(bj, alpha_arr, arc) or in_arc_behind(alpha_arr, bj + w_c * t_fa_s, ahead):
+            if in_arc_behind(bj, alpha_arr + self._pad_rad, arc) or in_arc_behind(alpha_arr, bj + w_c * t_fa_s, ahead):
                 return False
         return True
 
