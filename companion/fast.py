@@ -7,7 +7,7 @@ gates kept, made faster by four rules. Pure like :mod:`companion.law` (no I/O, n
 1. **Speed.** Straight legs (cruise, the final approach's straight) at ``v_max`` (or slower, rule 3);
    loiters and the final arc, still ground circles of radius ``R_l``, at
    ``v_arc = min(v_max, fast_arc_turn_fraction * omega_max * R_l)`` (never below ``v_c``).
-2. **The shorter start turn.** At its second tick (when the peers' messages are in) a UAV in its
+2. **The shorter start turn.** One second after its start (the peers' messages are in) a UAV in its
    initial loiter switches to the *left* loiter circle through its pose when that reaches the
    radial line to the centre sooner, the left circle keeps the circle's safety margin and it
    stays ``2 R_l + s`` (centre to centre) from both loiter circles through every visible peer's
@@ -37,6 +37,9 @@ from .types import Command, Mode, OwnState, PeerState
 _SPEED_STEPS = 16
 #: the start turn switches to the left circle only when that saves this much path (m)
 _TURN_SAVING_M = 1.0
+#: the start turn's side is chosen this long after the start (s), once the peers' messages are in
+#: (they come at 5 Hz); until then the UAV turns right, as the paper's
+_TURN_DECISION_S = 1.0
 #: a peer followed on the corridor may be this far off our radial line (in loiter radii)
 _FOLLOW_LATERAL_RL = 0.5
 #: and its course within this of ours (rad) while it cruises
@@ -114,7 +117,7 @@ class FastLaw(CoordinationLaw):
         if mode is Mode.INITIAL_LOITER:
             if m.exiting:
                 return self._fly_out(x, y, th, transitioned)
-            if not m.turn_chosen and t_s > m.t_start:
+            if not m.turn_chosen and t_s - m.t_start >= _TURN_DECISION_S:
                 transitioned = self._choose_turn(x, y, th, peers) or transitioned
             e = wrap_pi(math.atan2(-y, -x) - th)   # bearing to the centre minus heading
             tol = self.p.coordination.leave_tolerance_rad
@@ -317,7 +320,9 @@ class FastLaw(CoordinationLaw):
         ux, uy = -ax / d_me, -ay / d_me                 # our inbound direction
         along = (j.x_m - ax) * ux + (j.y_m - ay) * uy   # how far ahead of us j is, along our line
         lateral = abs((j.x_m - ax) * uy - (j.y_m - ay) * ux)
-        if lateral > self._follow_lateral_m or along < self._follow_gap_m:
+        # in its final arc it leaves the line by at most R_l (1 - cos psi) < R_l
+        lat_max = self.p.r_l_m if j.mode is Mode.FINAL_APPROACH else self._follow_lateral_m
+        if lateral > lat_max or along < self._follow_gap_m:
             return False
         if math.hypot(j.x_m - ax, j.y_m - ay) < self._follow_gap_m:
             return False
