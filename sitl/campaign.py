@@ -50,7 +50,6 @@ from typing import Any, Iterable
 
 from companion.params import STRATEGIES, ConfigError, LawParams, check_keys  # STRATEGIES: paper, fast
 
-PLANNED_STRATEGIES: tuple[str, ...] = ()
 
 #: spec keys that are per-case parameters: number | "lo-hi" | [list], and their defaults
 PARAM_DEFAULTS: dict[str, Any] = {
@@ -123,8 +122,6 @@ def _value(path: str, key: str, v: Any) -> Any:
             v = [x.strip() for x in v.split(",")]
         vals = v if isinstance(v, list) else [v]
         for s in vals:
-            if s in PLANNED_STRATEGIES:
-                raise ConfigError(path, f"strategy '{s}' is not built yet (issue 12)", "use strategy: paper")
             if s not in STRATEGIES:
                 raise ConfigError(path, f"unknown strategy {s!r}", "use one of: " + ", ".join(STRATEGIES))
         return list(vals) if isinstance(v, list) else v
@@ -329,14 +326,14 @@ def run_cases(cases: list[dict]) -> list[dict]:
     return [run_case(c) for c in cases]
 
 
-def nmax_ring(c: float, n_limit: int = 60, t_max_s: float = 8000.0) -> dict:
+def nmax_ring(c: float, n_limit: int = 60, t_max_s: float = 8000.0, strategy: str = "paper") -> dict:
     """tools/nmax.py's N_max at clearance ``c``: the paper airframe, R_o 1 km, N UAVs on a ring,
     the largest N of an unbroken run of successes from 2."""
     from sitl.generate import make_scenario, ring_starts
     from sitl.kinematic import simulate
 
     params = LawParams.from_dicts({"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1,
-                                   "r_uav_m": 1.5}, {"radius_m": 1000.0}, {"clearance_c": c})
+                                   "r_uav_m": 1.5}, {"radius_m": 1000.0}, {"clearance_c": c, "strategy": strategy})
     best = 1
     for n in range(2, n_limit + 1):
         sc = make_scenario(f"ring-{n}", params, ring_starts(n, params), dt_s=0.1, t_max_s=t_max_s, settle_s=0.0)
@@ -345,7 +342,11 @@ def nmax_ring(c: float, n_limit: int = 60, t_max_s: float = 8000.0) -> dict:
         if not (on == n and r.violation_steps == 0 and r.bound_violations == 0):
             break
         best = n
-    return {"c": c, "n_max": best, "n_cap": capacity(params)}
+    return {"c": c, "n_max": best, "n_cap": capacity(params), "strategy": strategy}
+
+
+def _nmax_task(job: tuple[float, str]) -> dict:
+    return nmax_ring(job[0], strategy=job[1])
 
 
 # ----------------------------------------------------------------------------- executors
@@ -552,8 +553,10 @@ def plot(out: Path, rows: list[dict], nmax: list[dict]) -> None:
     caps = [capacity(LawParams.from_dicts(p0, {"radius_m": 1000.0}, {"clearance_c": c})) for c in cs]
     ax.plot(cs, caps, color="0.5", label="capacity 2 pi R_o / (c l_a + s) (paper numbers)")
     if nmax:
-        ax.plot([d["c"] for d in nmax], [d["n_max"] for d in nmax], "o-", color="tab:red",
-                label="N_max flown (ring of starts, tools/nmax.py)")
+        for k, st in enumerate(sorted({d.get("strategy", "paper") for d in nmax})):
+            pts = sorted((d["c"], d["n_max"]) for d in nmax if d.get("strategy", "paper") == st)
+            ax.plot([q[0] for q in pts], [q[1] for q in pts], "o-", color=("tab:red", "tab:purple")[k % 2],
+                    label=f"N_max flown, {st} (ring of starts, tools/nmax.py)")
     # what the campaign flew: its largest N per c (all of them converged or not, marked)
     flown = [(float(r["clearance_c"]), int(r["n"]), bool(r.get("converged"))) for r in rows
              if r.get("clearance_c") not in (None, "") and r.get("n") not in (None, "")]
@@ -673,16 +676,18 @@ def run(args) -> int:
             partial.close()
         nmax = []
         if spec.nmax_c:
-            ntask = prog.add_task("N_max", total=len(spec.nmax_c), bad=0)
+            st = spec.params["strategy"]
+            jobs = [(c, s) for s in (st if isinstance(st, list) else [st]) for c in spec.nmax_c]
+            ntask = prog.add_task("N_max", total=len(jobs), bad=0)
             if args.scheduler:
                 from distributed import Client
                 with Client(args.scheduler, timeout="10s") as client:
-                    nmax = client.gather(client.map(nmax_ring, list(spec.nmax_c), pure=False))
+                    nmax = client.gather(client.map(_nmax_task, jobs, pure=False))
             else:
                 from concurrent.futures import ProcessPoolExecutor
                 with ProcessPoolExecutor(max_workers=workers) as pool:
-                    nmax = list(pool.map(nmax_ring, spec.nmax_c))
-            prog.update(ntask, completed=len(spec.nmax_c))
+                    nmax = list(pool.map(_nmax_task, jobs))
+            prog.update(ntask, completed=len(jobs))
     wall = time.perf_counter() - t0
     write_csv(out / "runs.csv", rows)
     (out / "runs.partial.csv").unlink()
@@ -720,6 +725,12 @@ def _print(s: dict, out: Path) -> None:
             f"command-bound violations in {s['runs_with_bound_violations']} runs")
     c.print(f"time all on circle / bound: median {f(s['ratio_median'])}, p90 {f(s['ratio_p90'])}, "
             f"max {f(s['ratio_max'])}, min {f(s['ratio_min'])} ({s['runs_faster_than_bound']} below 1)")
+    for k, b in (s.get("by_strategy") or {}).items():
+        c.print(f"  {k}: {b['ok']}/{b['runs']} ok, {b['converged']} converged, {b['deadlocks']} deadlocks, "
+                f"{b['runs_below_safety_distance']} below the safety distance (min ratio "
+                f"{f(b['min_separation_over_safety_min'])}); ratio median {f(b['ratio_median'])}, "
+                f"p90 {f(b['ratio_p90'])}, max {f(b['ratio_max'])}, min {f(b['ratio_min'])}")
     for d in s.get("nmax") or []:
-        c.print(f"N_max (ring of starts, paper airframe) at c = {d['c']:g}: {d['n_max']} (capacity {d['n_cap']})")
+        c.print(f"N_max (ring of starts, paper airframe, {d.get('strategy', 'paper')}) at c = {d['c']:g}: "
+                f"{d['n_max']} (capacity {d['n_cap']})")
     c.print(("[green]all runs ok[/]" if s["ok"] == s["runs"] else "[red]NOT all runs ok[/]") + f"   outputs: {out}/")

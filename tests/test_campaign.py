@@ -84,7 +84,6 @@ def test_a_yaml_sweep_flies_every_combination(tmp_path):
 
 
 @pytest.mark.parametrize("argv,flag", [
-    (["--strategy", "fast"], "--strategy"),
     (["--strategy", "quick"], "--strategy"),
     (["--n", "1-4"], "--n"),
     (["--radius-m", "900-300"], "--radius-m"),
@@ -136,3 +135,26 @@ def test_the_same_campaign_on_a_dask_cluster_gives_the_same_rows(tmp_path):
         assert a == b
     summary = json.loads((tmp_path / "dask" / "summary.json").read_text())
     assert summary["scheduler"].startswith("tcp://127.0.0.1:") and math.isfinite(summary["wall_s"])
+
+
+def test_a_strategy_sweep_flies_the_same_swarms_and_paper_is_unchanged_beside_fast(tmp_path):
+    """--strategy paper,fast: every swarm twice, consecutive cases with the same parameters and
+    starts; the paper rows are those of a paper-only campaign (same decisions, same figures)."""
+    both = make_cases(make_spec({"runs": 3, "seed": 5, "n": "2-4", "strategy": "paper,fast"}))
+    alone = make_cases(make_spec({"runs": 3, "seed": 5, "n": "2-4"}))
+    assert [c["strategy"] for c in both] == ["paper", "fast"] * 3
+    key = [k for k in alone[0] if k not in ("case", "strategy")]
+    for i, c in enumerate(alone):
+        assert {k: both[2 * i][k] for k in key} == {k: c[k] for k in key} == {k: both[2 * i + 1][k] for k in key}
+    out = tmp_path / "both"
+    rc = main(["campaign", "--runs", "3", "--seed", "5", "--n", "2-4", "--strategy", "paper,fast", "--workers", "1",
+               "--quiet", "--no-plots", "--out", str(out)])
+    rows = _rows(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["by_strategy"]) == {"paper", "fast"}
+    for i, c in enumerate(alone):
+        r = run_case(c)
+        paper = rows[2 * i]
+        assert paper["strategy"] == "paper" and float(paper["t_all_s"]) == pytest.approx(r["t_all_s"], rel=1e-5)
+        assert float(paper["min_sep_m"]) == pytest.approx(r["min_sep_m"], rel=1e-5)
+    assert rc == (0 if all(r["ok"] == "True" for r in rows) else 1)

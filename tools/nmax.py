@@ -2,6 +2,7 @@
 """N_max: the largest N the kinematic simulator brings onto the circle from a ring of starts.
 
     python tools/nmax.py [--safety-distance-m 30] [--clearance-c 2] [--n-max 60] [--nominal-turn-fraction 1.0]
+                         [--strategy paper|fast]
 
 For each N, N UAVs start evenly on a ring (each heading straight in; the ring grows with N so
 Assumption 1 holds) with the paper's parameters; the run counts when every UAV is on the circle
@@ -40,8 +41,9 @@ def main() -> int:
     ap.add_argument("--nominal-turn-fraction", type=float, default=None,
                     help="loiters planned at this fraction of omega_max (default: the law's default, 0.8; "
                          "1.0 = the paper's ideal)")
+    ap.add_argument("--strategy", choices=("paper", "fast"), default="paper", help="coordination strategy")
     a = ap.parse_args()
-    coord = {"clearance_c": a.clearance_c}
+    coord = {"clearance_c": a.clearance_c, "strategy": a.strategy}
     if a.safety_distance_m is not None:
         coord["safety_distance_m"] = a.safety_distance_m
     if a.nominal_turn_fraction is not None:
@@ -54,7 +56,8 @@ def main() -> int:
         if not ok:
             break
         best = n
-    print(f"N_max = {best} (c = {a.clearance_c:g}, safety distance {params.safety_distance_m:g} m)")
+    print(f"N_max = {best} (c = {a.clearance_c:g}, safety distance {params.safety_distance_m:g} m, "
+          f"strategy {a.strategy})")
     return 0
 
 

@@ -1,0 +1,152 @@
+"""The ``fast`` strategy (companion/fast.py): its rules on the three cases of issue 12, its parameters,
+and its memory. Its safety over random swarms is tests/test_fast_properties.py."""
+import math
+
+import pytest
+
+from companion.fast import FastLaw, left_leave_point, left_loiter_centre
+from companion.law import CoordinationLaw
+from companion.params import ConfigError, LawParams
+from companion.peerbus import decode_orbit, orbit_payload
+from companion.scenario import UavStart
+from companion.types import Mode, OwnState
+from sitl.bound import swarm_bound
+from sitl.generate import make_scenario, satisfies_assumption1
+from sitl.kinematic import simulate
+from tests.helpers import PAPER_AIRFRAME, PAPER_CIRCLE
+
+
+def _params(strategy, **coordination):
+    return LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE, {"clearance_c": 2.0, "strategy": strategy, **coordination})
+
+
+def _fly(starts, strategy, **coordination):
+    p = _params(strategy, **coordination)
+    assert satisfies_assumption1(starts, p)
+    sc = make_scenario("case", p, starts, dt_s=0.1, t_max_s=4000.0, settle_s=0.0)
+    res = simulate(sc, record=False)
+    joins = {t.uav_id: t.t_s for t in res.transitions if t.mode == "ON_CIRCLE"}
+    assert set(joins) == {u.id for u in starts}
+    assert res.violation_steps == 0 and res.bound_violations == 0
+    return res, max(joins.values()) / swarm_bound(sc).swarm_s
+
+
+def _loops(res, cause=""):
+    return [t for t in res.transitions if t.mode == "COLLISION_AVOIDANCE" and cause in t.reason]
+
+
+def test_the_strategy_is_chosen_by_the_parameter_and_a_bad_one_is_one_line():
+    assert type(CoordinationLaw(1, _params("paper"))) is CoordinationLaw
+    assert type(CoordinationLaw(1, _params("fast"))) is FastLaw
+    with pytest.raises(ConfigError) as e:
+        _params("quick")
+    assert "coordination.strategy" in str(e.value) and "\n" not in str(e.value)
+    with pytest.raises(ConfigError) as e:
+        _params("fast", fast_arc_turn_fraction=1.5)
+    assert "fast_arc_turn_fraction" in str(e.value)
+
+
+def test_three_uavs_on_one_radial_line_follow_instead_of_yielding():
+    """Issue 12, case 1: 500 m apart heading in. The paper's law makes the second and third loop;
+    fast lets them follow and brings all three on at the bound."""
+    line = [UavStart(k + 1, 2000.0 + 500.0 * k, 0.0, math.pi) for k in range(3)]
+    paper, r_paper = _fly(line, "paper")
+    fast, r_fast = _fly(line, "fast")
+    assert len(_loops(paper, "corridor")) >= 2
+    assert _loops(fast) == []
+    assert r_fast < 1.05 < r_paper
+    assert fast.min_sep_m > 2.0 * _params("fast").r_l_m
+
+
+def test_the_start_turn_is_the_shorter_one():
+    """Issue 12, case 2: heading 100 deg off the centre, the paper's law loiters right most of a
+    circle; fast turns left (reason says so) and reaches the circle at the bound."""
+    start = [UavStart(1, 3000.0, 0.0, math.radians(100.0))]
+    paper, r_paper = _fly(start, "paper")
+    fast, r_fast = _fly(start, "fast")
+    assert any("left turn" in t.reason for t in fast.transitions)
+    assert not any("left turn" in t.reason for t in paper.transitions)
+    assert r_fast < 1.03 and r_paper > 1.4
+
+
+def test_a_uav_the_paper_refuses_at_the_decision_point_chooses_its_speed_instead():
+    """Issue 12, case 3: one UAV already on the circle would sit in the clearance arc when the other
+    reaches its Decision Point at v_c: the paper's law loops there, fast flies slower (within the
+    bounds) and takes the slot behind it without a loop."""
+    a0 = -1.448
+    starts = [UavStart(1, 1000.0 * math.cos(a0), 1000.0 * math.sin(a0), a0 + math.pi / 2),
+              UavStart(2, 2500.0, 0.0, math.pi)]
+    paper, _ = _fly(starts, "paper")
+    fast, _ = _fly(starts, "fast")
+    assert len(_loops(paper, "clearance")) == 1
+    assert _loops(fast) == []
+    t_paper = max(t.t_s for t in paper.transitions if t.mode == "ON_CIRCLE")
+    t_fast = max(t.t_s for t in fast.transitions if t.mode == "ON_CIRCLE")
+    assert t_fast < t_paper - 30.0
+    assert fast.min_sep_m > 10.0 * _params("fast").safety_distance_m
+
+
+def test_a_left_turn_is_refused_next_to_a_peer():
+    """Two UAVs side by side, both facing away from the centre: alone each would turn left, but the
+    left circle of the inner one would come within 2 R_l + s of the outer one's circles."""
+    p = _params("fast")
+    alone = [UavStart(1, 3000.0, 0.0, math.radians(100.0))]
+    res, _ = _fly(alone, "fast")
+    assert any("left turn" in t.reason for t in res.transitions if t.uav_id == 1)
+    # a peer 3 R_l to its left, same heading: Assumption 1 holds, but its right circle is R_l from
+    # our left circle's centre
+    th = math.radians(100.0)
+    d = 3.0 * p.r_l_m
+    pair = [UavStart(1, 3000.0, 0.0, th), UavStart(2, 3000.0 - d * math.sin(th), d * math.cos(th), th)]
+    res, _ = _fly(pair, "fast")
+    assert not any("left turn" in t.reason for t in res.transitions if t.uav_id == 1)
+
+
+def test_left_loiter_geometry():
+    r_l = 100.0
+    cx, cy = left_loiter_centre(2000.0, 0.0, math.pi / 2, r_l)    # heading north: centre to the west
+    assert (cx, cy) == pytest.approx((1900.0, 0.0))
+    lx, ly = left_leave_point(cx, cy, r_l)
+    assert math.hypot(lx - cx, ly - cy) == pytest.approx(r_l)
+    # there, the counter-clockwise velocity points at the origin
+    vx, vy = -(ly - cy), lx - cx
+    assert (vx * -lx + vy * -ly) / (math.hypot(vx, vy) * math.hypot(lx, ly)) == pytest.approx(1.0)
+    assert left_leave_point(50.0, 0.0, r_l) is None
+
+
+def test_speeds_stay_in_the_bounds_and_loiters_use_the_arc_speed():
+    p = _params("fast")
+    law = CoordinationLaw(1, p)
+    assert law._v_arc == pytest.approx(min(12.0, 0.96 * 0.1 * p.r_l_m))
+    c = law.update(OwnState(3000.0, 0.0, math.radians(100.0), 10.0), [], 0.0)
+    assert c.mode is Mode.INITIAL_LOITER and 8.0 <= c.v_mps <= 12.0 and abs(c.omega_radps) <= 0.1
+
+
+def test_snapshot_and_restore_replay_the_fast_law_decision_for_decision():
+    p = _params("fast")
+    a = CoordinationLaw(1, p)
+    x, y, th = 3000.0, 0.0, math.radians(100.0)
+    for k in range(30):
+        c = a.update(OwnState(x, y, th, c.v_mps if k else 10.0), [], 0.1 * k)
+        x, y, th = x + c.v_mps * 0.1 * math.cos(th), y + c.v_mps * 0.1 * math.sin(th), th + c.omega_radps * 0.1
+    snap = a.snapshot()
+    b = CoordinationLaw(1, p)
+    b.restore(snap)
+    assert b.m.ccw == a.m.ccw and b.m.turn_chosen
+    own = OwnState(x, y, th, c.v_mps)
+    ca, cb = a.update(own, [], 3.0), b.update(own, [], 3.0)
+    assert (ca.mode, ca.v_mps, ca.omega_radps, ca.reason, ca.anchor_x_m, ca.anchor_y_m) == \
+           (cb.mode, cb.v_mps, cb.omega_radps, cb.reason, cb.anchor_x_m, cb.anchor_y_m)
+
+
+def test_the_peer_speed_reaches_the_law_from_the_message():
+    """No new field on the wire: the version-1 ORBIT message already carries V_MPS; the decoded
+    PeerState now passes it on (fast's follow rule reads it)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+    data = orbit_payload(seq=3, mode=int(Mode.CRUISE), x_m=1500.0, y_m=20.0, theta_rad=3.1, anchor_x_m=1500.0,
+                         anchor_y_m=20.0, slot_rad=float("nan"), v_mps=11.5)
+    enc = mav.MAVLink(None, srcSystem=7, srcComponent=191)
+    msg = mav.MAVLink(None).parse_buffer(enc.debug_float_array_encode(5, b"ORBIT", 1, data).pack(enc))[0]
+    out = decode_orbit(msg)
+    assert not isinstance(out, str)
+    assert out.peer_state().v_mps == pytest.approx(11.5)
