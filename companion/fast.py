@@ -219,6 +219,11 @@ class FastLaw(CoordinationLaw):
             for cx, cy in ((j.x_m + r_l * sj, j.y_m - r_l * cj), (j.x_m - r_l * sj, j.y_m + r_l * cj)):
                 if (cx - cl[0]) ** 2 + (cy - cl[1]) ** 2 < clear2:
                     return False
+            if j.mode is Mode.CRUISE or j.mode is Mode.FINAL_APPROACH:
+                # a peer flying in: our left circle keeps off its path by s plus its loops' reach
+                seg = corridor_segment(j.x_m, j.y_m, self.p.d_fcp_m)
+                if dist_point_segment(cl[0], cl[1], *seg) < 3.0 * r_l + self.p.safety_distance_m + self._hyst_m:
+                    return False
         m.ccw = True
         m.loiter_cx, m.loiter_cy = cl
         m.anchor_x, m.anchor_y = lp_l
@@ -297,7 +302,7 @@ class FastLaw(CoordinationLaw):
             if self._followable(ax, ay, j):
                 follow.append(j.uav_id)
                 continue
-            if self._passes_clear(ax, ay, j):
+            if self._passes_clear(ax, ay, j) or self._clear_of_loiter(ax, ay, j):
                 continue
             theirs = corridor_segment(jx, jy, d_fcp)
             if dist_point_segment(ax, ay, *theirs) < thr:
@@ -386,6 +391,46 @@ class FastLaw(CoordinationLaw):
                 tc = 0.0 if dv2 <= 0.0 else min(max(-(rx * dvx + ry * dvy) / dv2, 0.0), t1 - t0)
                 if math.hypot(rx + dvx * tc, ry + dvy * tc) - ar - br < base + ae + be:
                     return False
+        return True
+
+    # ------------------------------------------------------------------ rule 6: clear of a loiter circle
+
+    def _loiter_centres(self, j: PeerState) -> list[tuple[float, float]]:
+        """The loiter circle a looping peer flies: of the two circles through its pose, the one its
+        anchor (where the loop began, or its Leave Point) lies on; both when that does not decide."""
+        r_l = self.p.r_l_m
+        sj, cj = math.sin(j.theta_rad), math.cos(j.theta_rad)
+        cands = [(j.x_m + r_l * sj, j.y_m - r_l * cj), (j.x_m - r_l * sj, j.y_m + r_l * cj)]
+        on = [c for c in cands if abs(math.hypot(j.anchor_x_m - c[0], j.anchor_y_m - c[1]) - r_l) < 0.05 * r_l]
+        return on if len(on) == 1 else cands
+
+    def _clear_of_loiter(self, ax: float, ay: float, j: PeerState) -> bool:
+        """Rule 6: j loops on a loiter circle (initial loiter or collision avoidance) and our whole
+        path to the circle stays clear of that circle by s plus the reach of any loop we may begin
+        (2 R_l before our Decision Point, 0 after; our final arc within l_a of our FCP). While j
+        loops nothing of ours can come near it; when it leaves, it decides by the rules with us in
+        view, as any UAV at its Leave Point."""
+        if j.mode is not Mode.INITIAL_LOITER and j.mode is not Mode.COLLISION_AVOIDANCE:
+            return False
+        if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.theta_rad)):
+            return False
+        if math.hypot(j.x_m - j.anchor_x_m, j.y_m - j.anchor_y_m) < 1.0:
+            return False       # at its anchor (or flying out before its loiter): no circle to read
+        p = self.p
+        d = math.hypot(ax, ay)
+        if d <= p.d_dp_m:
+            return False
+        r_l = p.r_l_m
+        dp = (ax * p.d_dp_m / d, ay * p.d_dp_m / d)
+        fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
+        base = r_l + p.safety_distance_m + self._hyst_m
+        for cx, cy in self._loiter_centres(j):
+            if dist_point_segment(cx, cy, ax, ay, dp[0], dp[1]) < base + 2.0 * r_l:
+                return False
+            if dist_point_segment(cx, cy, dp[0], dp[1], fcp[0], fcp[1]) < base:
+                return False
+            if math.hypot(cx - fcp[0], cy - fcp[1]) < base + p.l_a_m:
+                return False
         return True
 
     # ------------------------------------------------------------------ rule 3: speed for a free slot
