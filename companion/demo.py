@@ -432,9 +432,12 @@ def run(args: argparse.Namespace) -> int:
         rtf = swarm.sitl.achieved_speedup
         swarm.stop()
     rows = read_trajectory(out / "truth.csv")
+    sim_error = getattr(swarm.sitl, "error", None)
     if not rows:
-        console.print("[red]no truth recorded[/]")
+        console.print("[red]no truth recorded[/]" + (f": {sim_error}" if sim_error else ""))
         return EXIT_FAIL
+    if sim_error:
+        console.print(f"[red]simulator error[/]: {sim_error}")
     write_trajectory(out / "trajectory.csv", rows)
     bad_cmds, n_cmds = command_bound_violations(swarm)
     # bounds are checked on the commands; the truth's course rate is a measurement of a real airframe
@@ -452,6 +455,9 @@ def run(args: argparse.Namespace) -> int:
     summary["run"]["scale_k"] = k
     summary["run"]["speedup_requested"] = args.speedup
     summary["run"]["speedup_achieved"] = round(rtf, 2)
+    if sim_error:
+        summary["run"]["simulator_error"] = sim_error
+        summary["run"]["ok"] = False
     if res is not None:
         summary["run"]["wall_s"] = round(res["wall_s"], 1)
         summary["run"]["companions_died"] = res["dead"]

@@ -268,7 +268,13 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
         # the operator leaves OFFBOARD
         assert gcs.set_mode(4, 3) == 0
         assert _wait(lambda: [e for e in _decisions(d) if e["event"] == "disengaged"], 10.0)
-        time.sleep(6.0 / SPEED)
+        # MAVSDK's own 20 Hz re-sending ends at PX4's next non-OFFBOARD heartbeat: the backend logs it
+        stopped = _wait(lambda: [e for e in _decisions(d) if e["event"] == "stream_stopped"], 30.0)
+        assert stopped, [e["event"] for e in _decisions(d)]
+        print("operator left OFFBOARD:", stopped[0]["reason"])
+        # then PX4 declares the offboard signal lost after COM_OF_LOSS_T (0.5 s x SPEED of sim time);
+        # the margin covers a PX4 that runs slower than SPEED on a loaded machine
+        time.sleep(0.5 + 3.0)
         assert gcs.mode() == "AUTO.LOITER", "OFFBOARD was re-requested"
         assert p.poll() is None
         # the stream has stopped: PX4 refuses OFFBOARD now (no offboard signal)
@@ -313,7 +319,8 @@ def test_three_aircraft_swarm(tmp_path):
     from sitl.px4.demo import main
     out = tmp_path / "swarm"
     # orbit demo --autopilot px4 on the bundled PX4 scenario, plus the loiters' radius errors
-    rc = main(["--out", str(out), "--speedup", str(SPEED), "--settle-s", "20", "--t-max-s", "700",
+    # 3 PX4 at 2x: 6 real-time PX4s on 2 cores leaves room for the companions on a loaded machine
+    rc = main(["--out", str(out), "--speedup", "2", "--settle-s", "20", "--t-max-s", "700",
                "--no-plots", "--quiet"])
     s = json.loads((out / "summary.json").read_text())["run"]
     print("3-UAV PX4 swarm:", {k: s[k] for k in ("t_all_on_circle_s", "min_separation_m", "radius_error_rms_m",

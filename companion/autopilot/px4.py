@@ -75,6 +75,8 @@ TELEMETRY_RATE_HZ = 20.0
 #: many loiter radii ahead on the same line (the line, hence the path followed, is unchanged)
 LOOKAHEAD_LOITER_RADII = 3.0
 SETPOINT_LOG_PERIOD_S = 5.0
+#: Offboard.start() attempts when MAVSDK itself reports NO_SETPOINT_SET (see request_guided)
+START_ATTEMPTS = 3
 #: LOCAL_POSITION_NED older than this (wall s) is not used for a setpoint
 NED_MAX_AGE_S = 0.3
 PARAMS_FLOAT = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_AIRSPD_TRIM", "COM_OF_LOSS_T", "NAV_LOITER_RAD",
@@ -140,6 +142,8 @@ class PX4Autopilot:
         self._quiet = False
         self._last_cmd_wall: float | None = None
         self._streaming_offboard = False
+        self._stop_pending_wall: float | None = None
+        self._last_setpoint: tuple | None = None    # stop_commanding at: watching MAVSDK's stream end
         self.course_ref = CourseReference()
         self.lookahead_m = LOOKAHEAD_LOITER_RADII * 80.0
         self._sp_logged_t = -math.inf
@@ -292,6 +296,15 @@ class PX4Autopilot:
     async def _watchdog(self) -> None:
         while True:
             await asyncio.sleep(0.1)
+            if self._stop_pending_wall is not None and self._quiet:
+                try:
+                    active = await self._offboard.is_active()
+                except Exception:  # noqa: BLE001
+                    active = True
+                if not active:
+                    self.log("stream_stopped", f"MAVSDK's setpoint stream ended "
+                                               f"{self.clock() - self._stop_pending_wall:.2f} s after stop_commanding")
+                    self._stop_pending_wall = None
             with self._lock:
                 live = self._streaming_offboard and self._custom_mode is not None and is_offboard(self._custom_mode)
                 last = self._last_cmd_wall
@@ -346,8 +359,9 @@ class PX4Autopilot:
                      vel=[round(x, 2) for x in vel], acc=[round(x, 3) for x in acc], rel_alt_m=state.rel_alt_m,
                      ap_mode=state.mode)
         yaw = math.degrees(math.atan2(vel[1], vel[0]))
-        fut = self._loop.submit(self._offboard.set_position_velocity_acceleration_ned(
-            PositionNedYaw(*pos, yaw), VelocityNedYaw(*vel, yaw), AccelerationNed(*acc)))
+        sp = (PositionNedYaw(*pos, yaw), VelocityNedYaw(*vel, yaw), AccelerationNed(*acc))
+        self._last_setpoint = sp
+        fut = self._loop.submit(self._offboard.set_position_velocity_acceleration_ned(*sp))
         fut.add_done_callback(self._sent)
         with self._lock:
             self._last_cmd_wall = self.clock()
@@ -370,13 +384,31 @@ class PX4Autopilot:
         self._send_setpoint(state, theta_ref, omega_radps, alt_m)
 
     def request_guided(self) -> bool:
-        """MAVSDK ``Offboard.start()``: sends the current setpoint and switches to OFFBOARD."""
-        try:
-            self._loop.call(self._offboard.start(), 10.0)
-            return True
-        except Exception as exc:  # noqa: BLE001 - refused: reported, never retried by the caller
-            self.log("engage_refused", f"Offboard.start(): {exc}")
-            return False
+        """MAVSDK ``Offboard.start()``: sends the current setpoint and switches to OFFBOARD.
+
+        Until the vehicle is in OFFBOARD, MAVSDK ends its re-sending at each of PX4's heartbeats and the
+        next setpoint restarts it, so a ``start()`` that falls between the two is refused with
+        NO_SETPOINT_SET although setpoints flow (seen on a loaded machine): the last setpoint is set
+        again just before ``start()``, and that local refusal (not PX4's) is retried up to
+        :data:`START_ATTEMPTS` times."""
+        sp = self._last_setpoint
+
+        async def _start():
+            if sp is not None:
+                await self._offboard.set_position_velocity_acceleration_ned(*sp)
+            await self._offboard.start()
+
+        for attempt in range(1, START_ATTEMPTS + 1):
+            try:
+                self._loop.call(_start(), 10.0)
+                return True
+            except Exception as exc:  # noqa: BLE001 - refused: reported, never retried by the caller
+                if "NO_SETPOINT_SET" in str(exc) and sp is not None and attempt < START_ATTEMPTS:
+                    self.log("engage_retry", f"Offboard.start(): {exc} (attempt {attempt}): setpoint set again")
+                    continue
+                self.log("engage_refused", f"Offboard.start(): {exc}")
+                return False
+        return False
 
     def set_fallback_loiter(self, centre_lat_deg: float, centre_lon_deg: float, radius_m: float, ccw: bool,
                             alt_m: float) -> None:
@@ -387,10 +419,12 @@ class PX4Autopilot:
         heartbeat), which PX4 does ``COM_OF_LOSS_T`` after the last setpoint reached it."""
         self._quiet = True
         self.course_ref.reset()
+        self._stop_pending_wall = self.clock()
         self.log("stop_commanding", reason)
 
     def resume_commanding(self) -> None:
         self._quiet = False
+        self._stop_pending_wall = None
 
     @property
     def quiet(self) -> bool:

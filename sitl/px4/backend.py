@@ -4,8 +4,9 @@ monitoring API as :class:`sitl.jsbsim.server.SitlServer` and ``sitl.ardupilot.sw
 ``start()``, ``stop()``, ``truth.csv`` in ``out_dir``), plus ``companion_module``: the companions are
 ``companion.px4_companion``. ``build()`` starts one PX4 per UAV (sitl/px4/harness.py) and a thread
 that takes them all off; each companion (``--engage``) asks for OFFBOARD once its own aircraft is out
-of its takeoff; ``t_s`` is 0 until every aircraft has finished its takeoff, then PX4 time since
-(estimated as wall time x the speed factor), and the truth is recorded from then on."""
+of its takeoff; ``t_s`` is 0 until every aircraft has finished its takeoff, then the first PX4's own
+time since (its GLOBAL_POSITION_INT ``time_boot_ms``: a PX4 slower than the speed factor on a loaded
+machine slows the run, it does not shorten it), and the truth is recorded from then on."""
 from __future__ import annotations
 
 import csv
@@ -61,15 +62,22 @@ class Px4Backend:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._t0_wall: float | None = None
+        self._t0_boot_s = 0.0
         self._csv_file = None
 
     @property
     def t_s(self) -> float:
-        return 0.0 if self._t0_wall is None else (time.monotonic() - self._t0_wall) * self.k
+        if self._t0_wall is None:
+            return 0.0
+        return max(0.0, self.gcs[0].snapshot().t_boot_s - self._t0_boot_s)
 
     @property
     def achieved_speedup(self) -> float:
-        return self.k
+        """PX4 time over wall time since the handover (the speed factor asked until then)."""
+        if self._t0_wall is None:
+            return self.k
+        wall = time.monotonic() - self._t0_wall
+        return self.t_s / wall if wall > 1.0 else self.k
 
     def build(self) -> "Px4Backend":
         self._csv_file = open(self.out_dir / "truth.csv", "w", newline="")
@@ -111,6 +119,7 @@ class Px4Backend:
                     raise RuntimeError("not every aircraft finished its takeoff in 240 s")
                 self._update()
                 time.sleep(0.2)
+            self._t0_boot_s = self.gcs[0].snapshot().t_boot_s
             self._t0_wall = time.monotonic()
             w = self._csv
             next_t = 0.0
