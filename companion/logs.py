@@ -37,7 +37,8 @@ def own_row(own: OwnState) -> list:
 
 def peer_rows(peers: Iterable[PeerState]) -> list:
     return [[p.uav_id, round(p.x_m, 3), round(p.y_m, 3), round(p.theta_rad, 6), int(p.mode),
-             round(p.anchor_x_m, 3), round(p.anchor_y_m, 3), p.slot_rad if math.isfinite(p.slot_rad) else None]
+             round(p.anchor_x_m, 3), round(p.anchor_y_m, 3), p.slot_rad if math.isfinite(p.slot_rad) else None,
+             round(p.v_mps, 4) if math.isfinite(p.v_mps) else None]
             for p in peers]
 
 

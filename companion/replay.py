@@ -111,7 +111,8 @@ def replay(path: Path, v_tol: float = 2e-3, w_tol: float = 2e-5) -> tuple[int, l
             if law is None or "own" not in rec:
                 continue
             x, y, th, v = (_f(a) for a in rec["own"])
-            peers = [PeerState(int(p[0]), _f(p[1]), _f(p[2]), _f(p[3]), Mode(int(p[4])), _f(p[5]), _f(p[6]), _f(p[7]))
+            peers = [PeerState(int(p[0]), _f(p[1]), _f(p[2]), _f(p[3]), Mode(int(p[4])), _f(p[5]), _f(p[6]), _f(p[7]),
+                               _f(p[8]) if len(p) > 8 else math.nan)   # the speed: logs before it have 8 fields
                      for p in rec["peers"]]
             t = float(rec["t"])
             want = (int(rec["cmd"][0]), float(rec["cmd"][1]), float(rec["cmd"][2]))
