@@ -2,25 +2,26 @@
 gates kept, made faster by four rules. Pure like :mod:`companion.law` (no I/O, no clock).
 
 ``CoordinationLaw(uav_id, params)`` returns a :class:`FastLaw` when ``coordination.strategy`` is
-``fast``. What changes against the paper's law (README "The law" gives each rule and why it is safe):
+``fast``. The rules (README "The `fast` strategy" gives each and why it is safe):
 
-1. **Speed.** Straight legs (cruise, the final approach's straight) at ``v_max`` (or slower, rule 3);
-   loiters and the final arc, still ground circles of radius ``R_l``, at
-   ``v_arc = min(v_max, fast_arc_turn_fraction * omega_max * R_l)`` (never below ``v_c``).
+1. **Speed.** Straight legs at ``v_max`` (or slower, rules 3-4); loiters and the final arc, still
+   ground circles of radius ``R_l``, at ``v_arc = min(v_max, fast_arc_turn_fraction * omega_max * R_l)``
+   (never below ``v_c``).
 2. **The shorter start turn.** One second after its start (the peers' messages are in) a UAV in its
    initial loiter switches to the *left* loiter circle through its pose when that reaches the
-   radial line to the centre sooner, the left circle keeps the circle's safety margin and it
-   stays ``2 R_l + s`` (centre to centre) from both loiter circles through every visible peer's
-   pose. Its anchor is then that circle's Leave Point.
-3. **Speed for a free slot.** In cruise the UAV flies the fastest speed in ``[v_min, v_max]`` at
-   which the clearance rule, predicted at its Decision Point from the peers' slots (on the circle
-   they move at ``omega_c``), will be free, with the separation guard free ahead at arrival; in a
-   clearance loop at the Decision Point, the fastest loop speed in ``[v_min, v_arc]`` that brings it
-   back to the Decision Point as a free slot passes. The Decision Point's clearance rule itself is
-   the paper's, unchanged: the prediction only picks the speed.
-4. **Follow, don't yield.** A peer ahead on the same radial corridor, flying the same way (cruise
-   or final approach), at least ``2 R_l + 2 s + hysteresis`` ahead, does not block the corridor:
-   the UAV follows it, never faster than it flies. Any other peer blocks as in the paper.
+   radial line to the centre sooner, keeps the circle's safety margin, stays ``2 R_l + s`` (centre
+   to centre) from both loiter circles through every visible peer's pose and ``3 R_l + s`` from the
+   path of every peer flying in. Its anchor is then that circle's Leave Point.
+3. **Speed for a free slot.** In cruise the fastest speed in ``[v_min, v_max]`` at which the
+   clearance rule, predicted at the Decision Point from the peers' slots (moving at ``omega_c``),
+   will be free, with the guard free ahead at arrival; in a clearance loop at the DP, the fastest
+   loop speed bringing it back as a free slot passes. The DP's clearance rule itself is unchanged.
+4. **Follow, don't yield.** A peer ahead on the same radial line, flying in the same way, at least
+   ``2 R_l + 2 s + hysteresis`` ahead, does not block: the UAV follows it no faster than it flies.
+5. **Predicted passing.** A peer flying in does not block when, at the speeds both fly now, the two
+   stay apart by ``s`` plus the reach of the loops either may still begin until one is on the circle.
+6. **Clear of a looping peer's circle.** A looping peer does not block when our whole path stays
+   clear of its loiter circle by ``s`` plus the reach of our own loops.
 """
 from __future__ import annotations
 

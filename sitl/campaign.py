@@ -3,7 +3,8 @@
     orbit campaign --runs 10000 --seed 1 --n 2-12 --out out/campaign
     orbit campaign SPEC.yaml [--workers 2 | --scheduler tcp://HOST:8786]
 
-A *case* is one swarm: its parameters, drawn from the spec, and its starts (random Assumption-1
+A *case* is one swarm flown by one strategy (``--strategy paper,fast``: each swarm by both, as
+consecutive cases with the same parameters and starts): its parameters, drawn from the spec, and its starts (random Assumption-1
 starts, :func:`sitl.generate.random_starts`, seeded per case). Every parameter of the spec is a
 number (fixed), a range ``"lo-hi"`` (drawn uniformly per case) or a list (swept: the campaign flies
 ``runs`` cases for every combination of the lists). The cases are flown in-process on the kinematic
