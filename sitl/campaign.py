@@ -4,8 +4,8 @@
     orbit campaign SPEC.yaml [--workers 2 | --scheduler tcp://HOST:8786]
 
 A *case* is one swarm flown by one strategy (``--strategy paper,fast``: each swarm by both, as
-consecutive cases with the same parameters and starts): its parameters, drawn from the spec, and its starts (random Assumption-1
-starts, :func:`sitl.generate.random_starts`, seeded per case). Every parameter of the spec is a
+consecutive cases with the same parameters and starts): its parameters, drawn from the spec, and
+its starts (random Assumption-1 starts, :func:`sitl.generate.random_starts`, seeded per swarm). Every parameter of the spec is a
 number (fixed), a range ``"lo-hi"`` (drawn uniformly per case) or a list (swept: the campaign flies
 ``runs`` cases for every combination of the lists). The cases are flown in-process on the kinematic
 simulator (no plots, no trajectory kept) by a local process pool, or by a Dask distributed cluster.
@@ -591,7 +591,8 @@ def add_arguments(p) -> None:
                           ("r_uav_m", "UAV radius")):
         p.add_argument("--" + key.replace("_", "-"), dest=key,
                        help=f"{helptext}: a number, a range lo-hi or a sweep a,b,c; default {PARAM_DEFAULTS[key]}")
-    p.add_argument("--strategy", help="coordination strategy, or both: paper, fast or paper,fast (each swarm flown by each); default paper")
+    p.add_argument("--strategy", help="coordination strategy: paper, fast, or paper,fast (each swarm flown by "
+                                      "both); default paper")
     p.add_argument("--n-frac-cap", dest="n_frac_cap", help="N at most this fraction of the capacity; default 0.6")
     p.add_argument("--dt-turn-rad", dest="dt_turn_rad", help="step as turn per step: dt = this / omega_max; default 0.02")
     p.add_argument("--nmax-c", dest="nmax_c", help="also fly the ring N_max for these c values, e.g. 1.5,2,3")
