@@ -45,6 +45,8 @@ MATRIX = (("none", 0.0), ("peer_loss", 0.1), ("peer_loss", 0.3), ("peer_loss", 0
           ("latency", 0.5), ("latency", 1.0), ("link_cut", 3.0), ("link_cut", 10.0), ("link_cut", 30.0),
           ("kill_restart", 3.0), ("stall", 2.0), ("stall", 4.0), ("stall", 6.0), ("gust", 5.0))
 VICTIM = 1
+#: the faults that interrupt the victim's companion: it must stop commanding and re-join after
+INTERRUPTIONS = ("link_cut", "kill_restart", "stall")
 
 
 @dataclass(frozen=True)
@@ -65,8 +67,8 @@ class RunResult:
     t_all_on_s: float | None = None
     min_sep_m: float = math.inf
     safety_distance_m: float = 0.0
-    stop_commanding_s: float | None = None     # link cut / stall: last fresh setpoint after the fault, s
-    stale_setpoints: int = 0                   # setpoints that reached the autopilot more than 1 s late
+    stop_commanding_s: float | None = None     # link cut / stall: last setpoint sent after the fault began, sim s
+    stale_setpoints: int = 0                   # setpoints after the fault answering telemetry > 1 s older than its end
     rejoin_s: float | None = None              # fault end -> the companion engaged again (fresh law)
     companions_died: list = field(default_factory=list)
     error: str = ""
@@ -76,7 +78,8 @@ class RunResult:
     def ok(self) -> bool:
         return (self.converged and self.min_sep_m >= self.safety_distance_m and not self.error
                 and self.stale_setpoints == 0 and not self.companions_died
-                and (self.stop_commanding_s is None or self.stop_commanding_s <= 1.0))
+                and (self.stop_commanding_s is None or self.stop_commanding_s <= 1.0)
+                and (self.kind not in INTERRUPTIONS or self.rejoin_s is not None))
 
     def row(self) -> dict:
         d = asdict(self)
@@ -87,7 +90,8 @@ class RunResult:
 
 class LinkProxy:
     """UDP proxy companion <-> SITL for one aircraft. ``up`` False silences both directions.
-    Records ``(sim time, time_boot_ms s)`` of every SET_ATTITUDE_TARGET that reaches the SITL."""
+    Records ``(sim time, time_boot_ms s, forwarded)`` of every SET_ATTITUDE_TARGET the companion
+    sends, also while the link is down (then not forwarded: what the companion still commanded)."""
 
     def __init__(self, sitl_port: int, sim_time):
         from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -101,7 +105,7 @@ class LinkProxy:
         self.client = None
         self.up = True          # both directions
         self.downlink = True    # autopilot -> companion only
-        self.setpoints: list[tuple[float, float]] = []
+        self.setpoints: list[tuple[float, float, bool]] = []
         self._mav = mav
         self._stop = threading.Event()
         self._th = threading.Thread(target=self._run, daemon=True)
@@ -117,10 +121,8 @@ class LinkProxy:
                     data, addr = key.fileobj.recvfrom(65535)
                 except OSError:
                     continue
-                if not self.up:
-                    continue
+                up = self.up
                 if key.data == "f":
-                    self.client = addr
                     parser = self._mav.MAVLink(None)        # one parse per datagram
                     try:
                         msgs = parser.parse_buffer(data) or []
@@ -128,8 +130,12 @@ class LinkProxy:
                         msgs = []
                     for m in msgs:
                         if m.get_type() == "SET_ATTITUDE_TARGET":
-                            self.setpoints.append((self.sim_time(), m.time_boot_ms / 1000.0))
-                    self.back.sendto(data, self.dest)
+                            self.setpoints.append((self.sim_time(), m.time_boot_ms / 1000.0, up))
+                    if up:
+                        self.client = addr
+                        self.back.sendto(data, self.dest)
+                elif not up:
+                    continue
                 elif self.downlink and self.client:
                     self.front.sendto(data, self.client)
 
@@ -203,7 +209,7 @@ def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 
             return {VICTIM: f"udpout:127.0.0.1:{proxy[0].port}"}
 
         with Swarm(sc, out, speedup=speedup, radio_args=radio,
-                   autopilot_uri_of=via_proxy if fault.kind == "link_cut" else None) as s:
+                   autopilot_uri_of=via_proxy if fault.kind in ("link_cut", "stall") else None) as s:
             sitl = s.sitl
             t_fault_end = None
             injected = False
@@ -285,31 +291,14 @@ def _clear(s, fault: Fault, proxy) -> None:
 
 
 def _score_commanding(res: RunResult, s, fault: Fault, proxy, t_end: float | None) -> None:
-    """After a link cut: how long setpoints still reached the autopilot. After a stall: how many
-    stale setpoints (older than 1 s of autopilot time when they arrived) the backlog delivered."""
-    if fault.kind == "link_cut" and proxy:
-        after = [sim for sim, _ in proxy[0].setpoints if fault.at_s <= sim <= (t_end or math.inf)]
-        res.stop_commanding_s = round(max(after) - fault.at_s, 2) if after else 0.0
-    if fault.kind == "stall":
-        from pymavlink import mavutil
-        tlog = s.log_dir(VICTIM) / "autopilot.tlog"
-        # the companion's tlog (wall timestamps): setpoints sent after SIGCONT that carry an autopilot
-        # time more than 1 s before the resume are the backlog replayed as commands
-        stale = 0
-        try:
-            log = mavutil.mavlink_connection(str(tlog))
-            t_cont = t_end or math.inf
-            while True:
-                m = log.recv_match(type="SET_ATTITUDE_TARGET")
-                if m is None:
-                    break
-                if m.get_srcComponent() != 191:
-                    continue
-                ts = getattr(m, "_timestamp", None)
-                tb = m.time_boot_ms / 1000.0
-                if fault.at_s <= tb < t_cont - 1.0 and ts is not None and ts > getattr(s, "_stall_wall_end", math.inf):
-                    stale += 1
-        except Exception:  # noqa: BLE001
-            pass
-        res.stale_setpoints = stale
-        res.stop_commanding_s = 0.0
+    """From the proxy on the victim's autopilot link (sim seconds): ``stop_commanding_s``, how long
+    after the cut or the stall began the companion still sent setpoints (counted whether the proxy
+    forwarded them or not); ``stale_setpoints``, setpoints that reached the autopilot after the fault
+    ended but answer telemetry more than 1 s older than its end (a backlog replayed as commands)."""
+    if not proxy:
+        return
+    end = math.inf if t_end is None else t_end
+    sent = list(proxy[0].setpoints)
+    during = [sim for sim, _, _ in sent if fault.at_s <= sim <= end]
+    res.stop_commanding_s = round(max(during) - fault.at_s, 2) if during else 0.0
+    res.stale_setpoints = sum(1 for sim, tb, fwd in sent if fwd and sim > end and tb < end - 1.0)

@@ -15,6 +15,7 @@ import csv
 import random
 import sys
 import time
+import zlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -48,7 +49,7 @@ def main(argv=None) -> int:
     for seed in range(a.first_seed, a.first_seed + a.seeds):
         for kind, value in MATRIX:
             if kind in kinds:
-                at_s = random.Random(seed * 1000 + hash(kind) % 997).uniform(40.0, 160.0)
+                at_s = random.Random(seed * 1000 + zlib.crc32(kind.encode()) % 997).uniform(40.0, 160.0)
                 jobs.append((seed, kind, value, round(at_s, 1), str(out / f"{kind}-{value:g}-s{seed}"), a.n, a.speedup))
     rows, t0 = [], time.monotonic()
     partial = open(out / "faults.partial.csv", "w", newline="")
@@ -80,16 +81,20 @@ def main(argv=None) -> int:
 
 
 def _table(rows):
+    import statistics
     groups = {}
     for r in rows:
         groups.setdefault((r["kind"], r["value"]), []).append(r)
-    print(f"{'fault':<14}{'size':>6}{'runs':>6}{'ok':>5}{'conv':>6}{'min sep':>9}{'stop cmd':>10}{'stale':>7}{'rejoin':>8}")
+    nan = float("nan")
+    print(f"{'fault':<14}{'size':>6}{'runs':>6}{'ok':>5}{'conv':>6}{'min sep':>9}{'stop cmd':>10}{'stale':>7}"
+          f"{'rejoin med':>11}{'rejoin max':>11}")
     for (kind, value), g in sorted(groups.items()):
         stops = [r["stop_commanding_s"] for r in g if r["stop_commanding_s"] is not None]
         rej = [r["rejoin_s"] for r in g if r["rejoin_s"] is not None]
         print(f"{kind:<14}{value:>6g}{len(g):>6}{sum(r['ok'] for r in g):>5}{sum(r['converged'] for r in g):>6}"
-              f"{min(r['min_sep_m'] for r in g):>9.1f}{(max(stops) if stops else float('nan')):>10.2f}"
-              f"{sum(r['stale_setpoints'] for r in g):>7}{(max(rej) if rej else float('nan')):>8.1f}")
+              f"{min(r['min_sep_m'] for r in g):>9.1f}{(max(stops) if stops else nan):>10.2f}"
+              f"{sum(r['stale_setpoints'] for r in g):>7}{(statistics.median(rej) if rej else nan):>11.1f}"
+              f"{(max(rej) if rej else nan):>11.1f}")
 
 
 def _plot(rows, path):
