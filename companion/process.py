@@ -168,6 +168,7 @@ class Companion:
         self.gate = TelemetryGate(cfg.params.airframe.v_max_mps + g.wind_margin_mps + SPEED_SLACK_MPS,
                                   g.link_timeout_s)
         self.mode_filter = ModeFilter(MODE_CONFIRM_S)
+        self.landed_filter = ModeFilter(MODE_CONFIRM_S, confirm_first=True)   # EXTENDED_SYS_STATE, as the mode
         self.rejected: dict[str, int] = {}
         self._reject_logged: dict[str, float] = {}
         self.last_step_wall: float | None = None
@@ -216,11 +217,11 @@ class Companion:
         return self.exit_code
 
     def step(self) -> None:
-        start = self.clock()
-        gap = None if self.last_step_wall is None else start - self.last_step_wall
-        self.last_step_wall = start
         msgs = self.link.recv_all()
         now = self.clock()
+        # the gap between two receives (a stall anywhere in the loop, also between a step's start and its receive)
+        gap = None if self.last_step_wall is None else now - self.last_step_wall
+        self.last_step_wall = now
         # we stalled (SIGSTOP, swap, a long GC): what queued meanwhile is stale, never commanded from
         self.drop_batch = gap is not None and gap > self.cfg.guidance.link_timeout_s
         if self.drop_batch:
@@ -324,7 +325,18 @@ class Companion:
         elif t == "COMMAND_ACK":
             self._ack(m)
         elif t == "EXTENDED_SYS_STATE":
-            self.landed_state = m.landed_state if m.landed_state in LANDED_STATE_NAMES else None
+            self._landed(m, now)
+
+    def _landed(self, m, now: float) -> None:
+        """A landed state counts once it persists, as a mode does (one forged frame neither blocks nor
+        allows an engagement)."""
+        state = m.landed_state if m.landed_state in LANDED_STATE_NAMES else None
+        confirmed, dropped = self.landed_filter.update(self.landed_state, state, self._ap_clock(now))
+        if dropped is not None:
+            self._reject("landed_unconfirmed", f"landed state {LANDED_STATE_NAMES.get(dropped, dropped)} in one "
+                                               "EXTENDED_SYS_STATE, not confirmed by the next: ignored")
+        if confirmed:
+            self.landed_state = state
 
     def _heartbeat(self, m, now: float) -> None:
         if not is_autopilot_heartbeat(m, self.vid):
@@ -616,6 +628,13 @@ class Companion:
         self.tick(m, t, now)
 
     def tick(self, m, t: float, rx_wall: float) -> None:
+        late = self.clock() - rx_wall
+        if late > self.cfg.guidance.link_timeout_s:
+            # stalled while handling this batch (after its receive): what is left of it is stale too
+            self.drop_batch = True
+            self._stalled(f"companion stalled {late:.2f} s while handling a batch (> "
+                          f"{self.cfg.guidance.link_timeout_s:g} s): its setpoint not sent, the rest dropped")
+            return
         c0 = time.process_time()
         x, y, _ = enu_from_geodetic(m.lat / 1e7, m.lon / 1e7, 0.0, self.cfg.origin)
         vn, ve = m.vx / 100.0, m.vy / 100.0

@@ -1,0 +1,54 @@
+"""A stall that hits a companion between the start of a loop step and its receive (found by the
+fault campaign on a loaded machine: a SIGSTOP there let the next batch, the whole backlog, pass as
+fresh telemetry and 109 stale setpoints reached the autopilot). The companion runs in-process over
+real UDP on 127.0.0.1 against the scripted autopilot; its link blocks once in its receive, as a
+stopped process does, while the autopilot's telemetry queues in the socket."""
+from __future__ import annotations
+
+import time
+
+from companion.link import AutopilotLink
+from companion.process import Companion, Phase
+from companion.vehicle import parse_vehicle_config
+from sitl.scripted_autopilot import ScriptedAutopilot
+from tests.helpers import wait_until
+from tests.test_link_hardening import swarm_dict
+
+
+class StallingLink(AutopilotLink):
+    """The real link; ``stall_s`` set: the next receive first blocks that long (the process stopped)."""
+    stall_s = 0.0
+    resumed_wall: float | None = None
+
+    def recv_all(self):
+        if self.stall_s:
+            time.sleep(self.stall_s)
+            self.stall_s = 0.0
+            self.resumed_wall = time.monotonic()
+        return super().recv_all()
+
+
+def test_that_a_stall_before_the_receive_drops_the_backlog_instead_of_commanding_from_it(tmp_path):
+    import threading
+    with ScriptedAutopilot() as ap:
+        comp = Companion(parse_vehicle_config(swarm_dict(ap.uri), 1), ap.uri, log_dir=str(tmp_path / "log"),
+                         link_factory=StallingLink)
+        th = threading.Thread(target=comp.run, daemon=True)
+        th.start()
+        try:
+            assert wait_until(lambda: comp.phase is Phase.ENGAGED and comp.ticks >= 10, 10.0), "never engaged"
+            # Test
+            comp.link.stall_s = 3.0
+            assert wait_until(lambda: comp.link.resumed_wall is not None, 10.0)
+            t_resume = ap.t_s()
+            assert wait_until(lambda: any(t > t_resume + 0.5 for _, t, _ in ap.received_of("SET_ATTITUDE_TARGET")),
+                              10.0), "never resumed"
+        finally:
+            comp.stop_requested = True
+            th.join(5)
+        after = [m for w, _, m in ap.received_of("SET_ATTITUDE_TARGET") if w > comp.link.resumed_wall]
+    # Assert: nothing commanded from telemetry older than 1 s at the resume; the stall logged; re-joined
+    stale = [m.time_boot_ms / 1000.0 for m in after if m.time_boot_ms / 1000.0 < t_resume - 1.0]
+    assert not stale, f"{len(stale)} setpoints from the backlog after the stall"
+    assert comp.stalls >= 1
+    assert comp.phase is Phase.ENGAGED
