@@ -17,6 +17,11 @@ Faults (``Fault.kind``, ``Fault.value``):
 - ``stall`` (wall s): SIGSTOP of UAV 1's companion for that long, then SIGCONT.
 - ``gust`` (m/s): the whole run in that wind with Dryden turbulence severity 3.
 
+On the real ArduPlane (``autopilot="arduplane"``) the same faults are flown by ArduPlane SITL
+processes (their controllers on the JSBSim airframe, ``sitl/ardupilot``) with the companions on
+their SERIAL1; every interruption then goes through the proxy, whose samples of the autopilot's
+GLOBAL_POSITION_INT map harness time to ArduPlane's boot clock for the scores.
+
 ``python tools/fault_campaign.py`` runs the matrix (see its ``--help``).
 """
 from __future__ import annotations
@@ -39,6 +44,16 @@ BASE = {"circle": {"center_m": [0.0, 0.0], "radius_m": 400.0},
         "airframe": {"v_c_mps": 18.0, "v_min_mps": 15.0, "v_max_mps": 22.0, "omega_max_radps": 0.15, "r_uav_m": 2.0},
         "coordination": {"clearance_c": 2.0, "safety_distance_m": 10.0},
         "sim": {"t_max_s": 900}}
+#: on the real ArduPlane (its controllers flying the project's JSBSim airframe): the airframe and
+#: circle its harness tests fly (tests/test_ardupilot_harness.py), the same safety distance
+BASE_ARDUPLANE = {"circle": {"center_m": [0.0, 0.0], "radius_m": 600.0},
+                  "airframe": {"v_c_mps": 20.0, "v_min_mps": 16.0, "v_max_mps": 24.0, "omega_max_radps": 0.1,
+                               "r_uav_m": 3.0},
+                  "coordination": {"clearance_c": 2.0, "safety_distance_m": 10.0},
+                  "sim": {"t_max_s": 900}, "mission": {"alt_m": 100.0}}
+#: the small matrix flown on the real ArduPlane
+MATRIX_ARDUPLANE = (("none", 0.0), ("link_cut", 10.0), ("stall", 6.0), ("kill_restart", 3.0), ("peer_loss", 0.3))
+AUTOPILOTS = ("imitation", "arduplane")
 KINDS = ("none", "peer_loss", "latency", "link_cut", "kill_restart", "stall", "gust")
 #: the default matrix: each fault and size (sim s, fractions, m/s)
 MATRIX = (("none", 0.0), ("peer_loss", 0.1), ("peer_loss", 0.3), ("peer_loss", 0.5), ("latency", 0.25),
@@ -63,6 +78,7 @@ class RunResult:
     value: float
     at_s: float
     n: int
+    autopilot: str = "imitation"
     converged: bool = False
     t_all_on_s: float | None = None
     min_sep_m: float = math.inf
@@ -73,6 +89,7 @@ class RunResult:
     companions_died: list = field(default_factory=list)
     error: str = ""
     wall_s: float = 0.0
+    speedup_achieved: float = 0.0              # sim s per wall s over the flight (asked: the campaign's --speedup)
 
     @property
     def ok(self) -> bool:
@@ -88,28 +105,79 @@ class RunResult:
         return d
 
 
-class LinkProxy:
-    """UDP proxy companion <-> SITL for one aircraft. ``up`` False silences both directions.
-    Records ``(sim time, time_boot_ms s, forwarded)`` of every SET_ATTITUDE_TARGET the companion
-    sends, also while the link is down (then not forwarded: what the companion still commanded)."""
+def _gpi_times_ms(data: bytes) -> list[int]:
+    """``time_boot_ms`` of every GLOBAL_POSITION_INT (id 33) in one datagram, read from the frame
+    headers (MAVLink 1 and 2, signed or not) without a full parse: the proxy's clock samples."""
+    out, i, n = [], 0, len(data)
+    while i + 8 <= n:
+        if data[i] == 0xFD:
+            ln, flags = data[i + 1], data[i + 2]
+            msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16 if i + 10 <= n else -1
+            payload, size = data[i + 10:i + 10 + ln], 12 + ln + (13 if flags & 1 else 0)
+        elif data[i] == 0xFE:
+            ln = data[i + 1]
+            msgid, payload, size = data[i + 5], data[i + 6:i + 6 + ln], 8 + ln
+        else:
+            i += 1
+            continue
+        if msgid == 33:
+            out.append(int.from_bytes((bytes(payload[:4]) + b"\0\0\0\0")[:4], "little"))
+        i += size
+    return out
 
-    def __init__(self, sitl_port: int, sim_time):
+
+class LinkProxy:
+    """UDP proxy companion <-> autopilot for one aircraft. ``up`` False silences both directions.
+
+    JSBSim imitation (``sitl_port``): the SITL listens there, the companion sends to :attr:`port`
+    (``udpout``). Real ArduPlane (``autopilot_client_port``): ArduPlane's SERIAL1 is a UDP client of
+    that port, which the proxy binds, and the companion listens on :attr:`port` (``udpin``).
+    :attr:`uri` is the companion's autopilot URI either way.
+
+    Records ``(sim time, time_boot_ms s, forwarded)`` of every SET_ATTITUDE_TARGET the companion
+    sends, also while the link is down (then not forwarded: what the companion still commanded),
+    and ``(sim time, time_boot_ms s)`` of the autopilot's GLOBAL_POSITION_INT twice a sim second
+    (:meth:`ap_at` maps harness time to the autopilot's clock: the same on the imitation, the
+    boot clock on ArduPlane)."""
+
+    def __init__(self, sim_time, sitl_port: int | None = None, autopilot_client_port: int | None = None):
         from pymavlink.dialects.v20 import ardupilotmega as mav
-        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        from sitl.ports import free_udp_port
+        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)   # the companion's side
+        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)    # the autopilot's side
         self.front.bind(("127.0.0.1", 0))
-        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.back.bind(("127.0.0.1", 0))
-        self.port = self.front.getsockname()[1]
-        self.dest = ("127.0.0.1", sitl_port)
+        if autopilot_client_port is None:
+            self.back.bind(("127.0.0.1", 0))
+            self.port = self.front.getsockname()[1]
+            self.uri = f"udpout:127.0.0.1:{self.port}"
+            self.to_autopilot, self.to_companion = ("127.0.0.1", sitl_port), None     # the companion: learnt
+        else:
+            self.back.bind(("127.0.0.1", autopilot_client_port))
+            self.port = free_udp_port()
+            self.uri = f"udpin:127.0.0.1:{self.port}"
+            self.to_autopilot, self.to_companion = None, ("127.0.0.1", self.port)     # the autopilot: learnt
+        self._learn_companion = autopilot_client_port is None
         self.sim_time = sim_time
-        self.client = None
         self.up = True          # both directions
         self.downlink = True    # autopilot -> companion only
         self.setpoints: list[tuple[float, float, bool]] = []
+        self.ap_clock: list[tuple[float, float]] = []
         self._mav = mav
         self._stop = threading.Event()
         self._th = threading.Thread(target=self._run, daemon=True)
         self._th.start()
+
+    def ap_at(self, sim_s: float) -> float:
+        """The autopilot's clock (s) at harness time ``sim_s``, from the last sample before it."""
+        best = None
+        for s_, tb in self.ap_clock:
+            if s_ <= sim_s:
+                best = (s_, tb)
+            else:
+                break
+        if best is None:
+            best = self.ap_clock[0] if self.ap_clock else (sim_s, sim_s)
+        return best[1] + (sim_s - best[0])
 
     def _run(self):
         sel = selectors.DefaultSelector()
@@ -132,12 +200,20 @@ class LinkProxy:
                         if m.get_type() == "SET_ATTITUDE_TARGET":
                             self.setpoints.append((self.sim_time(), m.time_boot_ms / 1000.0, up))
                     if up:
-                        self.client = addr
-                        self.back.sendto(data, self.dest)
-                elif not up:
-                    continue
-                elif self.downlink and self.client:
-                    self.front.sendto(data, self.client)
+                        if self._learn_companion:
+                            self.to_companion = addr
+                        if self.to_autopilot:
+                            self.back.sendto(data, self.to_autopilot)
+                else:
+                    if not self._learn_companion:
+                        self.to_autopilot = addr
+                    t = self.sim_time()
+                    if not self.ap_clock or t - self.ap_clock[-1][0] >= 0.5:
+                        ms = _gpi_times_ms(data)
+                        if ms:
+                            self.ap_clock.append((t, ms[-1] / 1000.0))
+                    if up and self.downlink and self.to_companion:
+                        self.front.sendto(data, self.to_companion)
 
     def close(self):
         self._stop.set()
@@ -146,13 +222,14 @@ class LinkProxy:
         self.back.close()
 
 
-def scenario_for(seed: int, n: int, fault: Fault):
+def scenario_for(seed: int, n: int, fault: Fault, autopilot: str = "imitation"):
     from companion.params import LawParams
     from companion.scenario import parse_scenario
     from sitl.generate import random_starts
-    p = LawParams.from_dicts(BASE["airframe"], BASE["circle"], BASE["coordination"])
+    base = BASE_ARDUPLANE if autopilot == "arduplane" else BASE
+    p = LawParams.from_dicts(base["airframe"], base["circle"], base["coordination"])
     starts = random_starts(n, p, seed)
-    d = json.loads(json.dumps(BASE))
+    d = json.loads(json.dumps(base))
     d["name"] = f"fault-{fault.kind}-{fault.value:g}-s{seed}"
     d["uavs"] = [{"id": u.id, "x_m": u.x_m, "y_m": u.y_m, "theta_deg": math.degrees(u.theta_rad)} for u in starts]
     if fault.kind == "gust":
@@ -185,17 +262,24 @@ def min_separation_of(rows) -> float:
     return best
 
 
-def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 8.0, settle_s: float = 20.0) -> RunResult:
-    """Fly one swarm with one fault; never raises (an error is recorded in the result)."""
+def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 8.0, settle_s: float = 20.0,
+            autopilot: str = "imitation", arduplane: str | None = None) -> RunResult:
+    """Fly one swarm with one fault; never raises (an error is recorded in the result).
+    ``autopilot``: ``imitation`` (the JSBSim SITL) or ``arduplane`` (real ArduPlane SITL flying the
+    JSBSim airframe, binary ``arduplane`` or ``$ORBIT_ARDUPLANE``)."""
     from companion.demo import Swarm
     from sitl.record import read_trajectory
 
-    res = RunResult(seed, fault.kind, fault.value, fault.at_s, n)
+    res = RunResult(seed, fault.kind, fault.value, fault.at_s, n, autopilot)
     out = Path(out_dir)
     wall0 = time.monotonic()
     proxy: list[LinkProxy] = []
     try:
-        sc = scenario_for(seed, n, fault)
+        sc = scenario_for(seed, n, fault, autopilot)
+        backend = None
+        if autopilot == "arduplane":
+            from sitl.ardupilot.swarm import backend_factory
+            backend = backend_factory(arduplane, "jsbsim")
         res.safety_distance_m = sc.params.safety_distance_m
         radio = []
         if fault.kind == "peer_loss":
@@ -204,12 +288,17 @@ def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 
             radio = ["--latency-ms", f"{1000.0 * fault.value / speedup:g}"]
 
         def via_proxy(s):
-            idx = [u.id for u in sc.uavs].index(VICTIM)
-            proxy.append(LinkProxy(s.base_port + 10 * idx, lambda: s.sitl.t_s))
-            return {VICTIM: f"udpout:127.0.0.1:{proxy[0].port}"}
+            if backend is not None:      # ArduPlane's SERIAL1 is a client of the companion's port: the proxy takes it
+                proxy.append(LinkProxy(lambda: s.sitl.t_s, autopilot_client_port=s.sitl._companion_ports[VICTIM]))
+            else:
+                idx = [u.id for u in sc.uavs].index(VICTIM)
+                proxy.append(LinkProxy(lambda: s.sitl.t_s, sitl_port=s.base_port + 10 * idx))
+            return {VICTIM: proxy[0].uri}
 
-        with Swarm(sc, out, speedup=speedup, radio_args=radio,
-                   autopilot_uri_of=via_proxy if fault.kind in ("link_cut", "stall") else None) as s:
+        # on ArduPlane every interruption goes through the proxy (its clock maps harness time to the boot clock)
+        proxied = INTERRUPTIONS if backend is not None else ("link_cut", "stall")
+        with Swarm(sc, out, speedup=speedup, radio_args=radio, backend=backend,
+                   autopilot_uri_of=via_proxy if fault.kind in proxied else None) as s:
             sitl = s.sitl
             t_fault_end = None
             injected = False
@@ -242,13 +331,15 @@ def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 
                     t_all = None
             res.converged = t_all is not None
             res.t_all_on_s = t_all
+            res.speedup_achieved = round(sitl.achieved_speedup, 2)
             if fault.kind in ("link_cut", "stall"):
                 _score_commanding(res, s, fault, proxy, t_fault_end)
             if fault.kind in ("link_cut", "kill_restart", "stall") and t_fault_end is not None:
+                ap = proxy[0].ap_at if proxy else (lambda x: x)    # decisions carry the autopilot's clock
                 eng = [d["t"] for d in _decisions(s.log_dir(VICTIM) / "decisions.jsonl")
                        if d.get("event") == "engaged" and d.get("t") is not None]
-                later = [x for x in eng if x >= fault.at_s]
-                res.rejoin_s = round(later[0] - t_fault_end, 2) if later else None
+                later = [x for x in eng if x >= ap(fault.at_s)]
+                res.rejoin_s = round(later[0] - ap(t_fault_end), 2) if later else None
         rows = read_trajectory(out / "truth.csv")
         res.min_sep_m = round(min_separation_of(rows), 2)
     except Exception as exc:  # noqa: BLE001 - a campaign records, it does not stop
@@ -301,4 +392,5 @@ def _score_commanding(res: RunResult, s, fault: Fault, proxy, t_end: float | Non
     sent = list(proxy[0].setpoints)
     during = [sim for sim, _, _ in sent if fault.at_s <= sim <= end]
     res.stop_commanding_s = round(max(during) - fault.at_s, 2) if during else 0.0
-    res.stale_setpoints = sum(1 for sim, tb, fwd in sent if fwd and sim > end and tb < end - 1.0)
+    ap_end = proxy[0].ap_at(end) if math.isfinite(end) else math.inf
+    res.stale_setpoints = sum(1 for sim, tb, fwd in sent if fwd and sim > end and tb < ap_end - 1.0)

@@ -2,11 +2,18 @@
 
     python tools/fault_campaign.py [--seeds 14] [--workers 2] [--speedup 8] [--out out/faults]
                                    [--kinds link_cut,stall] [--n 3]
+                                   [--autopilot imitation|arduplane [--arduplane PATH]]
 
 The matrix is sitl/faults.py's MATRIX (15 faults and sizes) x seeds; each run's fault time is drawn
 from the seed in 40..160 s of sim time. Writes faults.csv (one row a run), faults.png (minimum
 separation against the safety distance per fault; time to stop commanding; time to re-join) and
 prints a table per fault. Exit 0 when every run is ok.
+
+``--autopilot arduplane`` flies the faults on real ArduPlane SITL processes (binary from
+``--arduplane`` or ``$ORBIT_ARDUPLANE``; a missing one is one line on stderr, exit 2) with the
+small matrix ``MATRIX_ARDUPLANE`` (none, link cut 10 s, stall 6 s, kill -9 and restart, peer loss
+0.3); ``--seeds 2 --workers 1`` is enough there (each run is 3 ArduPlanes, their physics and 3
+companions).
 """
 from __future__ import annotations
 
@@ -21,12 +28,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sitl.faults import KINDS, MATRIX, Fault, run_one  # noqa: E402
+from sitl.faults import KINDS, MATRIX, MATRIX_ARDUPLANE, Fault, run_one  # noqa: E402
 
 
 def _job(args):
-    seed, kind, value, at_s, out, n, speedup = args
-    return run_one(seed, Fault(kind, value, at_s), out, n=n, speedup=speedup).row()
+    seed, kind, value, at_s, out, n, speedup, autopilot, arduplane = args
+    return run_one(seed, Fault(kind, value, at_s), out, n=n, speedup=speedup, autopilot=autopilot,
+                   arduplane=arduplane).row()
 
 
 def main(argv=None) -> int:
@@ -38,7 +46,20 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=3, help="UAVs per swarm")
     ap.add_argument("--kinds", default=",".join(KINDS), help="comma-separated fault kinds to run")
     ap.add_argument("--out", default="out/faults")
+    ap.add_argument("--autopilot", choices=("imitation", "arduplane"), default="imitation",
+                    help="imitation: the JSBSim SITL (default, MATRIX); arduplane: real ArduPlane SITL (MATRIX_ARDUPLANE)")
+    ap.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
     a = ap.parse_args(argv)
+    arduplane = None
+    if a.autopilot == "arduplane":
+        from companion.params import ConfigError
+        from sitl.ardupilot.launcher import resolve_binary
+        try:
+            arduplane = str(resolve_binary(a.arduplane))
+        except ConfigError as exc:
+            sys.stderr.write(f"fault_campaign: {exc}\n")
+            return 2
+    matrix = MATRIX_ARDUPLANE if a.autopilot == "arduplane" else MATRIX
     kinds = set(a.kinds.split(","))
     bad = kinds - set(KINDS)
     if bad:
@@ -47,10 +68,11 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        for kind, value in MATRIX:
+        for kind, value in matrix:
             if kind in kinds:
                 at_s = random.Random(seed * 1000 + zlib.crc32(kind.encode()) % 997).uniform(40.0, 160.0)
-                jobs.append((seed, kind, value, round(at_s, 1), str(out / f"{kind}-{value:g}-s{seed}"), a.n, a.speedup))
+                jobs.append((seed, kind, value, round(at_s, 1), str(out / f"{kind}-{value:g}-s{seed}"), a.n, a.speedup,
+                             a.autopilot, arduplane))
     rows, t0 = [], time.monotonic()
     partial = open(out / "faults.partial.csv", "w", newline="")
     pw = None
