@@ -323,7 +323,8 @@ def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 
                     break
                 st = s.states()
                 if injected and all(v == "ON_CIRCLE" for v in st.values()) and (
-                        fault.kind not in ("link_cut", "kill_restart", "stall") or getattr(s, "_fault_cleared", False)):
+                        fault.kind not in INTERRUPTIONS or (getattr(s, "_fault_cleared", False)
+                                                            and rejoined(s, proxy, fault))):
                     t_all = t if t_all is None else t_all
                     if t - t_all >= settle_s:
                         break
@@ -349,6 +350,22 @@ def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 
             p.close()
     res.wall_s = round(time.monotonic() - wall0, 1)
     return res
+
+
+def rejoined(s, proxy, fault: Fault) -> bool:
+    """The victim's companion engaged (a fresh law) after the fault began: only then is its state
+    its own (after a kill the SITL still shows the dead companion's last ORB_ST). Read at most
+    once a wall second; True once seen."""
+    if getattr(s, "_rejoined", False):
+        return True
+    now = time.monotonic()
+    if now - getattr(s, "_rejoin_checked", 0.0) < 1.0:
+        return False
+    s._rejoin_checked = now
+    ap = proxy[0].ap_at if proxy else (lambda x: x)
+    s._rejoined = any(d.get("event") == "engaged" and d.get("t") is not None and d["t"] >= ap(fault.at_s)
+                      for d in _decisions(s.log_dir(VICTIM) / "decisions.jsonl"))
+    return s._rejoined
 
 
 def _inject(s, fault: Fault, proxy, speedup: float) -> float | None:

@@ -49,7 +49,13 @@ def main(argv=None) -> int:
     ap.add_argument("--autopilot", choices=("imitation", "arduplane"), default="imitation",
                     help="imitation: the JSBSim SITL (default, MATRIX); arduplane: real ArduPlane SITL (MATRIX_ARDUPLANE)")
     ap.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
+    ap.add_argument("--from-csv", default=None, metavar="CSV", help="fly nothing: print the table of a finished "
+                    "campaign's faults.csv (or faults.partial.csv) as Markdown")
     a = ap.parse_args(argv)
+    if a.from_csv:
+        rows = read_rows(a.from_csv)
+        _table(rows, markdown=True)
+        return 0 if all(r["ok"] for r in rows) else 1
     arduplane = None
     if a.autopilot == "arduplane":
         from companion.params import ConfigError
@@ -102,21 +108,53 @@ def main(argv=None) -> int:
     return 0 if all(r["ok"] for r in rows) else 1
 
 
-def _table(rows):
+def read_rows(path) -> list[dict]:
+    """faults.csv rows with their types back."""
+    def num(x):
+        return None if x in ("", "None") else float(x)
+    out = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            r = dict(r)
+            for k in ("value", "at_s", "min_sep_m", "safety_distance_m", "stop_commanding_s", "rejoin_s", "wall_s",
+                      "t_all_on_s", "speedup_achieved"):
+                if k in r:
+                    r[k] = num(r[k])
+            for k in ("seed", "n", "stale_setpoints"):
+                r[k] = int(r[k])
+            for k in ("converged", "ok"):
+                r[k] = r[k] == "True"
+            out.append(r)
+    return out
+
+
+def _table(rows, markdown: bool = False):
+    """Per fault and size: runs, ok, converged, minimum separation, the longest time commanding went
+    on after a cut or stall began (sim s), stale setpoints, re-join time median / max (sim s)."""
     import statistics
     groups = {}
     for r in rows:
         groups.setdefault((r["kind"], r["value"]), []).append(r)
-    nan = float("nan")
-    print(f"{'fault':<14}{'size':>6}{'runs':>6}{'ok':>5}{'conv':>6}{'min sep':>9}{'stop cmd':>10}{'stale':>7}"
-          f"{'rejoin med':>11}{'rejoin max':>11}")
+    cols = ("fault", "size", "runs", "ok", "conv", "min sep m", "stop cmd s", "stale", "rejoin med s",
+            "rejoin max s", "wall med s")
+    widths = (14, 6, 6, 5, 6, 10, 11, 7, 13, 13, 11)
+    lines = []
     for (kind, value), g in sorted(groups.items()):
         stops = [r["stop_commanding_s"] for r in g if r["stop_commanding_s"] is not None]
         rej = [r["rejoin_s"] for r in g if r["rejoin_s"] is not None]
-        print(f"{kind:<14}{value:>6g}{len(g):>6}{sum(r['ok'] for r in g):>5}{sum(r['converged'] for r in g):>6}"
-              f"{min(r['min_sep_m'] for r in g):>9.1f}{(max(stops) if stops else nan):>10.2f}"
-              f"{sum(r['stale_setpoints'] for r in g):>7}{(statistics.median(rej) if rej else nan):>11.1f}"
-              f"{(max(rej) if rej else nan):>11.1f}")
+        lines.append((kind, f"{value:g}", str(len(g)), str(sum(r["ok"] for r in g)), str(sum(r["converged"] for r in g)),
+                      f"{min(r['min_sep_m'] for r in g):.1f}", f"{max(stops):.2f}" if stops else "-",
+                      str(sum(r["stale_setpoints"] for r in g)), f"{statistics.median(rej):.1f}" if rej else "-",
+                      f"{max(rej):.1f}" if rej else "-", f"{statistics.median(r['wall_s'] for r in g):.0f}"))
+    if markdown:
+        print("| " + " | ".join(cols) + " |")
+        print("|" + "|".join("---" for _ in cols) + "|")
+        for ln in lines:
+            print("| " + " | ".join(ln) + " |")
+        return
+    print("".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(cols, widths))))
+    for ln in lines:
+        print("".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(ln, widths))))
 
 
 def _plot(rows, path):
