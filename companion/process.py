@@ -627,13 +627,19 @@ class Companion:
         self.last_tick_t = t
         self.tick(m, t, now)
 
-    def tick(self, m, t: float, rx_wall: float) -> None:
+    def _late(self, rx_wall: float) -> bool:
+        """Stalled since this telemetry was received (a stop in the middle of a batch or of a tick):
+        its setpoint is not sent, and what is left of the batch is dropped as stale too."""
         late = self.clock() - rx_wall
-        if late > self.cfg.guidance.link_timeout_s:
-            # stalled while handling this batch (after its receive): what is left of it is stale too
-            self.drop_batch = True
-            self._stalled(f"companion stalled {late:.2f} s while handling a batch (> "
-                          f"{self.cfg.guidance.link_timeout_s:g} s): its setpoint not sent, the rest dropped")
+        if late <= self.cfg.guidance.link_timeout_s:
+            return False
+        self.drop_batch = True
+        self._stalled(f"companion stalled {late:.2f} s after receiving the telemetry of this tick (> "
+                      f"{self.cfg.guidance.link_timeout_s:g} s): its setpoint not sent, the rest of the batch dropped")
+        return True
+
+    def tick(self, m, t: float, rx_wall: float) -> None:
+        if self._late(rx_wall):
             return
         c0 = time.process_time()
         x, y, _ = enu_from_geodetic(m.lat / 1e7, m.lon / 1e7, 0.0, self.cfg.origin)
@@ -653,7 +659,10 @@ class Companion:
         phi = clamp_bank(self.turn.bank(vg, cmd.omega_radps, crab), self.roll_limit_rad)
         self.turn.commanded(phi)
         t_ms = m.time_boot_ms
-        self.link.attitude_target(t_ms, roll_quaternion(phi), ATTITUDE_TYPE_MASK)
+        q = roll_quaternion(phi)
+        if self._late(rx_wall):      # checked again just before the send: a stop inside the tick
+            return
+        self.link.attitude_target(t_ms, q, ATTITUDE_TYPE_MASK)
         self.latencies_s.append(self.clock() - rx_wall)
         changed = self.last_cmd is None or cmd.mode is not self.last_cmd.mode
         if cmd.transitioned or changed:
