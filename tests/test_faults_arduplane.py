@@ -25,3 +25,15 @@ def test_that_a_10_s_link_cut_on_arduplane_stops_commanding_and_rejoins(tmp_path
     assert r.stale_setpoints == 0, r
     assert r.rejoin_s is not None, r           # engaged again (a fresh law) after the cut
     assert r.converged and r.ok, r
+
+
+def test_that_a_missing_arduplane_binary_is_one_line_and_exit_2_before_anything_flies(tmp_path, capsys):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("fault_campaign", Path(__file__).parents[1] / "tools" /
+                                                  "fault_campaign.py")
+    fc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fc)
+    code = fc.main(["--autopilot", "arduplane", "--arduplane", str(tmp_path / "nope"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--arduplane" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
