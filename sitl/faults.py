@@ -135,12 +135,13 @@ class LinkProxy:
     :attr:`uri` is the companion's autopilot URI either way.
 
     Records ``(sim time, time_boot_ms s, forwarded)`` of every SET_ATTITUDE_TARGET the companion
-    sends, also while the link is down (then not forwarded: what the companion still commanded),
+    sends in :attr:`sent`, also while the link is down (then not forwarded: what the companion still
+    commanded), ``(sim time, time_boot_ms s)`` of those forwarded in :attr:`setpoints`,
     and ``(sim time, time_boot_ms s)`` of the autopilot's GLOBAL_POSITION_INT twice a sim second
     (:meth:`ap_at` maps harness time to the autopilot's clock: the same on the imitation, the
     boot clock on ArduPlane)."""
 
-    def __init__(self, sim_time, sitl_port: int | None = None, autopilot_client_port: int | None = None):
+    def __init__(self, sitl_port: int | None, sim_time, autopilot_client_port: int | None = None):
         from pymavlink.dialects.v20 import ardupilotmega as mav
         from sitl.ports import free_udp_port
         self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)   # the companion's side
@@ -160,7 +161,8 @@ class LinkProxy:
         self.sim_time = sim_time
         self.up = True          # both directions
         self.downlink = True    # autopilot -> companion only
-        self.setpoints: list[tuple[float, float, bool]] = []
+        self.sent: list[tuple[float, float, bool]] = []
+        self.setpoints: list[tuple[float, float]] = []
         self.ap_clock: list[tuple[float, float]] = []
         self._mav = mav
         self._stop = threading.Event()
@@ -198,7 +200,10 @@ class LinkProxy:
                         msgs = []
                     for m in msgs:
                         if m.get_type() == "SET_ATTITUDE_TARGET":
-                            self.setpoints.append((self.sim_time(), m.time_boot_ms / 1000.0, up))
+                            rec = (self.sim_time(), m.time_boot_ms / 1000.0)
+                            self.sent.append((*rec, up))
+                            if up:
+                                self.setpoints.append(rec)
                     if up:
                         if self._learn_companion:
                             self.to_companion = addr
@@ -289,10 +294,10 @@ def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 
 
         def via_proxy(s):
             if backend is not None:      # ArduPlane's SERIAL1 is a client of the companion's port: the proxy takes it
-                proxy.append(LinkProxy(lambda: s.sitl.t_s, autopilot_client_port=s.sitl._companion_ports[VICTIM]))
+                proxy.append(LinkProxy(None, lambda: s.sitl.t_s, autopilot_client_port=s.sitl._companion_ports[VICTIM]))
             else:
                 idx = [u.id for u in sc.uavs].index(VICTIM)
-                proxy.append(LinkProxy(lambda: s.sitl.t_s, sitl_port=s.base_port + 10 * idx))
+                proxy.append(LinkProxy(s.base_port + 10 * idx, lambda: s.sitl.t_s))
             return {VICTIM: proxy[0].uri}
 
         # on ArduPlane every interruption goes through the proxy (its clock maps harness time to the boot clock)
@@ -406,7 +411,7 @@ def _score_commanding(res: RunResult, s, fault: Fault, proxy, t_end: float | Non
     if not proxy:
         return
     end = math.inf if t_end is None else t_end
-    sent = list(proxy[0].setpoints)
+    sent = list(proxy[0].sent)
     during = [sim for sim, _, _ in sent if fault.at_s <= sim <= end]
     res.stop_commanding_s = round(max(during) - fault.at_s, 2) if during else 0.0
     ap_end = proxy[0].ap_at(end) if math.isfinite(end) else math.inf
