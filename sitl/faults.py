@@ -51,6 +51,10 @@ BASE_ARDUPLANE = {"circle": {"center_m": [0.0, 0.0], "radius_m": 600.0},
                                "r_uav_m": 3.0},
                   "coordination": {"clearance_c": 2.0, "safety_distance_m": 10.0},
                   "sim": {"t_max_s": 900}, "mission": {"alt_m": 100.0}}
+#: on ArduPlane the companions engage where the harness's takeoff and ArduPlane's own loiter left
+#: each aircraft, up to ~460 m from its scenario start (measured): the starts are drawn with the
+#: Assumption-1 squares this much larger, so the poses at engagement still satisfy it
+START_MARGIN_ARDUPLANE_M = 250.0
 #: the small matrix flown on the real ArduPlane
 MATRIX_ARDUPLANE = (("none", 0.0), ("link_cut", 10.0), ("stall", 6.0), ("kill_restart", 3.0), ("peer_loss", 0.3))
 AUTOPILOTS = ("imitation", "arduplane")
@@ -90,6 +94,7 @@ class RunResult:
     error: str = ""
     wall_s: float = 0.0
     speedup_achieved: float = 0.0              # sim s per wall s over the flight (asked: the campaign's --speedup)
+    a1_at_engage: bool | None = None           # Assumption 1 at the poses where the companions first engaged
 
     @property
     def ok(self) -> bool:
@@ -233,7 +238,14 @@ def scenario_for(seed: int, n: int, fault: Fault, autopilot: str = "imitation"):
     from sitl.generate import random_starts
     base = BASE_ARDUPLANE if autopilot == "arduplane" else BASE
     p = LawParams.from_dicts(base["airframe"], base["circle"], base["coordination"])
-    starts = random_starts(n, p, seed)
+    if autopilot == "arduplane":
+        wide = dict(base["airframe"], r_uav_m=base["airframe"]["r_uav_m"] + START_MARGIN_ARDUPLANE_M)
+        coord = dict(base["coordination"], safety_distance_m=2 * wide["r_uav_m"])     # (generation only)
+        starts = random_starts(n, LawParams.from_dicts(wide, base["circle"], coord), seed,
+                               r_min_m=p.circle.radius_m + p.r_l_m + p.safety_distance_m + 50.0,
+                               r_max_m=4.0 * p.circle.radius_m + 1500.0)
+    else:
+        starts = random_starts(n, p, seed)
     d = json.loads(json.dumps(base))
     d["name"] = f"fault-{fault.kind}-{fault.value:g}-s{seed}"
     d["uavs"] = [{"id": u.id, "x_m": u.x_m, "y_m": u.y_m, "theta_deg": math.degrees(u.theta_rad)} for u in starts]
@@ -348,6 +360,7 @@ def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 
                 res.rejoin_s = round(later[0] - ap(t_fault_end), 2) if later else None
         rows = read_trajectory(out / "truth.csv")
         res.min_sep_m = round(min_separation_of(rows), 2)
+        res.a1_at_engage = assumption1_at_engage(s, sc)
     except Exception as exc:  # noqa: BLE001 - a campaign records, it does not stop
         res.error = f"{type(exc).__name__}: {exc}"
     finally:
@@ -355,6 +368,22 @@ def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 
             p.close()
     res.wall_s = round(time.monotonic() - wall0, 1)
     return res
+
+
+def assumption1_at_engage(s, sc) -> bool | None:
+    """Do the poses where the companions started their laws (the first transition after each one's
+    first engagement) satisfy the paper's Assumption 1? The separation guarantee of the initial
+    loiters rests on it; on ArduPlane those poses are where its takeoff left the aircraft."""
+    from companion.scenario import UavStart
+    from sitl.generate import satisfies_assumption1
+    poses = []
+    for u in sc.uavs:
+        own = next((d.get("own") for d in _decisions(s.log_dir(u.id) / "decisions.jsonl")
+                    if d.get("event") == "transition" and d.get("own")), None)
+        if own is None:
+            return None
+        poses.append(UavStart(u.id, own[0], own[1], own[2]))
+    return satisfies_assumption1(poses, sc.params)
 
 
 def rejoined(s, proxy, fault: Fault) -> bool:
