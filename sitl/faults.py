@@ -97,14 +97,24 @@ class RunResult:
     a1_at_engage: bool | None = None           # Assumption 1 at the poses where the companions first engaged
 
     @property
+    def stop_commanding_wall_s(self) -> float | None:
+        """``stop_commanding_s`` in wall seconds (sim s / achieved speed-up): the companion's own
+        reaction is bound by the wall clock (its loop, the machine's load), so the 1 s a real
+        aircraft gives it is 1/speedup of a sim second in a SITL run faster than real time."""
+        if self.stop_commanding_s is None:
+            return None
+        return round(self.stop_commanding_s / max(self.speedup_achieved, 1.0), 3)
+
+    @property
     def ok(self) -> bool:
         return (self.converged and self.min_sep_m >= self.safety_distance_m and not self.error
                 and self.stale_setpoints == 0 and not self.companions_died
-                and (self.stop_commanding_s is None or self.stop_commanding_s <= 1.0)
+                and (self.stop_commanding_s is None or self.stop_commanding_wall_s <= 1.0)
                 and (self.kind not in INTERRUPTIONS or self.rejoin_s is not None))
 
     def row(self) -> dict:
         d = asdict(self)
+        d["stop_commanding_wall_s"] = self.stop_commanding_wall_s
         d["ok"] = self.ok
         d["companions_died"] = " ".join(map(str, self.companions_died))
         return d

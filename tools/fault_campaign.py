@@ -109,7 +109,24 @@ def main(argv=None) -> int:
 
 
 def read_rows(path) -> list[dict]:
-    """faults.csv rows with their types back."""
+    """faults.csv rows with their types back, scored again by RunResult.ok (so a CSV written before
+    a change of the scoring gets today's verdict)."""
+    import dataclasses
+    from sitl.faults import RunResult
+    names = {f.name for f in dataclasses.fields(RunResult)}
+    return [_rescored(r, RunResult, names) for r in _read_csv(path)]
+
+
+def _rescored(r: dict, cls, names) -> dict:
+    kw = {k: v for k, v in r.items() if k in names}
+    kw["companions_died"] = [int(x) for x in str(kw.get("companions_died") or "").split()]
+    kw["error"] = kw.get("error") or ""
+    kw["speedup_achieved"] = kw.get("speedup_achieved") or 0.0
+    kw["a1_at_engage"] = {"True": True, "False": False}.get(str(kw.get("a1_at_engage")), None)
+    return cls(**kw).row()
+
+
+def _read_csv(path) -> list[dict]:
     def num(x):
         return None if x in ("", "None") else float(x)
     out = []
@@ -124,6 +141,8 @@ def read_rows(path) -> list[dict]:
                 r[k] = int(r[k])
             for k in ("converged", "ok"):
                 r[k] = r[k] == "True"
+            if r.get("speedup_achieved") is None:
+                r.pop("speedup_achieved", None)
             out.append(r)
     return out
 
@@ -135,15 +154,17 @@ def _table(rows, markdown: bool = False):
     groups = {}
     for r in rows:
         groups.setdefault((r["kind"], r["value"]), []).append(r)
-    cols = ("fault", "size", "runs", "ok", "conv", "min sep m", "stop cmd s", "stale", "rejoin med s",
-            "rejoin max s", "wall med s")
-    widths = (14, 6, 6, 5, 6, 10, 11, 7, 13, 13, 11)
+    cols = ("fault", "size", "runs", "ok", "conv", "min sep m", "stop cmd s", "stop cmd wall s", "stale",
+            "rejoin med s", "rejoin max s", "wall med s")
+    widths = (14, 6, 6, 5, 6, 10, 11, 16, 7, 13, 13, 11)
     lines = []
     for (kind, value), g in sorted(groups.items()):
         stops = [r["stop_commanding_s"] for r in g if r["stop_commanding_s"] is not None]
+        stops_w = [r["stop_commanding_wall_s"] for r in g if r.get("stop_commanding_wall_s") is not None]
         rej = [r["rejoin_s"] for r in g if r["rejoin_s"] is not None]
         lines.append((kind, f"{value:g}", str(len(g)), str(sum(r["ok"] for r in g)), str(sum(r["converged"] for r in g)),
                       f"{min(r['min_sep_m'] for r in g):.1f}", f"{max(stops):.2f}" if stops else "-",
+                      f"{max(stops_w):.3f}" if stops_w else "-",
                       str(sum(r["stale_setpoints"] for r in g)), f"{statistics.median(rej):.1f}" if rej else "-",
                       f"{max(rej):.1f}" if rej else "-", f"{statistics.median(r['wall_s'] for r in g):.0f}"))
     if markdown:
