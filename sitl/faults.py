@@ -253,7 +253,7 @@ def scenario_for(seed: int, n: int, fault: Fault, autopilot: str = "imitation"):
         coord = dict(base["coordination"], safety_distance_m=2 * wide["r_uav_m"])     # (generation only)
         starts = random_starts(n, LawParams.from_dicts(wide, base["circle"], coord), seed,
                                r_min_m=p.circle.radius_m + p.r_l_m + p.safety_distance_m + 50.0,
-                               r_max_m=4.0 * p.circle.radius_m + 1500.0)
+                               r_max_m=3.5 * p.circle.radius_m + 4.0 * START_MARGIN_ARDUPLANE_M)
     else:
         starts = random_starts(n, p, seed)
     d = json.loads(json.dumps(base))
