@@ -50,11 +50,12 @@ def main(argv=None) -> int:
                     help="imitation: the JSBSim SITL (default, MATRIX); arduplane: real ArduPlane SITL (MATRIX_ARDUPLANE)")
     ap.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
     ap.add_argument("--from-csv", default=None, metavar="CSV", help="fly nothing: print the table of a finished "
-                    "campaign's faults.csv (or faults.partial.csv) as Markdown")
+                    "campaign's faults.csv (or faults.partial.csv) as Markdown, re-scored, and redraw faults.png beside it")
     a = ap.parse_args(argv)
     if a.from_csv:
         rows = read_rows(a.from_csv)
         _table(rows, markdown=True)
+        _plot(rows, Path(a.from_csv).with_name("faults.png"))
         return 0 if all(r["ok"] for r in rows) else 1
     arduplane = None
     if a.autopilot == "arduplane":
@@ -187,7 +188,7 @@ def _plot(rows, path):
     for k, lab in enumerate(labels):
         g = [r for r in rows if (r["kind"], r["value"]) == lab]
         axes[0].scatter([k] * len(g), [r["min_sep_m"] for r in g], s=10)
-        axes[1].scatter([k] * len(g), [r["stop_commanding_s"] or 0.0 for r in g], s=10)
+        axes[1].scatter([k] * len(g), [r["stop_commanding_wall_s"] or 0.0 for r in g], s=10)
         axes[2].scatter([k] * len(g), [r["rejoin_s"] if r["rejoin_s"] is not None else float("nan") for r in g], s=10)
     s = rows[0]["safety_distance_m"]
     axes[0].axhline(s, color="r", lw=1, label=f"safety distance {s:g} m")
@@ -195,7 +196,8 @@ def _plot(rows, path):
     axes[0].legend()
     axes[1].axhline(1.0, color="r", lw=1, label="1 s")
     axes[1].legend()
-    for ax, title in zip(axes, ("minimum separation (m)", "commanding after the fault (s)", "fault end -> re-joined (s)")):
+    for ax, title in zip(axes, ("minimum separation (m)", "commanding after the fault began (wall s)",
+                                "fault end -> re-joined (sim s)")):
         ax.set_xticks(range(len(labels)))
         ax.set_xticklabels([f"{a} {b:g}" for a, b in labels], rotation=60, ha="right", fontsize=7)
         ax.set_title(title)
