@@ -195,7 +195,7 @@ class Swarm:
         d.mkdir(parents=True, exist_ok=True)
         f = open(d / "stderr.log", "a")
         self._logs.append(f)
-        module = getattr(self.sitl, "companion_module", "companion.process")   # PX4: companion.px4_companion
+        module = getattr(self.sitl, "companion_module", "companion.process")
         cmd = [sys.executable, "-m", module, "--config", str(self.swarm_file), "--id", str(uid),
                "--autopilot", self.autopilot_uris[uid], "--log-dir", str(d), *(["--engage"] if self.engage else []),
                *(extra or [])]

@@ -69,7 +69,7 @@ def sysid_param(params: dict[str, float]) -> tuple[str, float] | None:
 
 def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout:
     """Connect, lock onto the autopilot's heartbeat, read the parameters and telemetry we check."""
-    from .link import AutopilotLink, is_autopilot_heartbeat, mavlink
+    from .autopilot.link import AutopilotLink, is_autopilot_heartbeat, mavlink
 
     r = Readout(vehicle_id)
     link = AutopilotLink(uri, own_sysid=vehicle_id, target_sysid=vehicle_id, observe_all=True)   # sees every sysid
@@ -145,7 +145,7 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
 def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
     """Every per-aircraft item, from one readout and the vehicle's config."""
     from .geo import enu_from_geodetic
-    from .link import mavlink
+    from .autopilot.link import mavlink
 
     items: list[Item] = []
     add = lambda *a: items.append(Item(*a))  # noqa: E731

@@ -47,7 +47,8 @@ class StatusLine:
             age = now_wall - c.last_tel_wall
             health = "ok" if age <= c.cfg.guidance.link_timeout_s else "SILENT"
             link = f"{health} (telemetry {age:.1f} s ago"
-            link += f", rx {c.link.rx_frames}, bad {c.link.bad_frames})"
+            rx, bad = c.link_counts()
+            link += f", rx {rx}, bad {bad})"
         return (f"uav{c.vid} {phase}{' ' + mode if mode else ''} t={t} peers {n_peers}/{n_swarm} link {link} "
                 f"ticks {c.ticks}")
 

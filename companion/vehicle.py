@@ -17,7 +17,9 @@ A **swarm file** shares everything but the vehicle block, and lists the vehicles
     vehicles: [{id: 1, autopilot: "udpout:127.0.0.1:5760"}, {id: 2, autopilot: ...}]
 
 ``load_vehicle_config(path, vehicle_id)`` gives one :class:`VehicleConfig` from either; in a swarm
-file ``peers.swarm_ids`` defaults to the listed ids. ``mission.alt_m`` is relative to the
+file ``peers.swarm_ids`` defaults to the listed ids. A vehicle entry may force its autopilot's
+backend with ``autopilot_type: ardupilot | px4`` (default ``auto``: chosen from the autopilot's
+HEARTBEAT, MAV_AUTOPILOT_ARDUPILOTMEGA or MAV_AUTOPILOT_PX4; see companion/autopilot/). ``mission.alt_m`` is relative to the
 autopilot's home. The law's frame is metres East/North of the circle's centre (``companion.geo``
 with the centre as origin).
 """
@@ -85,6 +87,8 @@ class VehicleConfig:
     params: LawParams
     peers: Peers
     guidance: Guidance
+    #: which backend flies it: "ardupilot", "px4", or "auto" (from the autopilot's HEARTBEAT.autopilot)
+    autopilot_type: str = "auto"
 
     @property
     def origin(self) -> "GeoOrigin":
@@ -107,7 +111,8 @@ class GeoOrigin:
 # ----------------------------------------------------------------------------- parsing
 
 _SHARED = {"mission", "airframe", "coordination", "peers", "guidance"}
-_VEHICLE_KEYS = {"id", "autopilot", "name"}
+_VEHICLE_KEYS = {"id", "autopilot", "autopilot_type", "name"}
+AUTOPILOT_TYPES = ("auto", "ardupilot", "px4")
 
 
 def _sysid(path: str, value: Any) -> int:
@@ -125,7 +130,7 @@ def _in(path: str, value: Any, lo: float, hi: float, fix: str) -> float:
 
 
 def _uri(path: str, value: Any) -> str:
-    from .link import parse_autopilot_uri
+    from .autopilot.link import parse_autopilot_uri
     if not isinstance(value, str) or not value.strip():
         raise ConfigError(path, f"must be a connection string, got {value!r}",
                           "e.g. udpin:0.0.0.0:14550, udpout:127.0.0.1:5760, tcp:host:5760, /dev/ttyAMA0,921600")
@@ -246,12 +251,16 @@ def parse_vehicle_config(data: Any, vehicle_id: int | None = None, source: str =
         veh_path, default_ids = "vehicle", None
     vid = veh["id"]
     uri = _uri(f"{veh_path}.autopilot", veh["autopilot"]) if "autopilot" in veh else None
+    ap_type = veh.get("autopilot_type", "auto")
+    if ap_type not in AUTOPILOT_TYPES:
+        raise ConfigError(f"{veh_path}.autopilot_type", f"must be one of {', '.join(AUTOPILOT_TYPES)}, got {ap_type!r}",
+                          "use auto (chosen from the autopilot's heartbeat), ardupilot or px4")
     mission = parse_mission(raw["mission"])
     params = LawParams(Airframe.from_dict(raw["airframe"]), Circle(mission.radius_m, (0.0, 0.0)),
                        Coordination.from_dict(raw.get("coordination")))
     peers = parse_peers(raw["peers"], default_ids, vid)
     guidance = parse_guidance(raw.get("guidance"))
-    cfg = VehicleConfig(vid, uri, mission, params, peers, guidance)
+    cfg = VehicleConfig(vid, uri, mission, params, peers, guidance, ap_type)
     need = cfg.required_bank_deg()
     if need > guidance.max_bank_deg:
         raise ConfigError("guidance.max_bank_deg",

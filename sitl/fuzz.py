@@ -133,7 +133,7 @@ def fuzz_autopilot_link(n_frames: int = 5000, seed: int = 1, rate_hz: float = 40
     comp = Companion(cfg, ap.uri, log_dir=str(log))
     errors: list[BaseException] = []
     accepted_t_ms: set[int] = set()
-    judge = comp.gate.judge
+    judge = comp.ap.gate.judge
 
     def recording_judge(t_s, x_m, y_m, wall_s):   # instrumentation only: which frames were taken
         v = judge(t_s, x_m, y_m, wall_s)
@@ -141,7 +141,7 @@ def fuzz_autopilot_link(n_frames: int = 5000, seed: int = 1, rate_hz: float = 40
             accepted_t_ms.add(int(round(t_s * 1000)))
         return v
 
-    comp.gate.judge = recording_judge
+    comp.ap.gate.judge = recording_judge
 
     def loop():
         try:

@@ -195,7 +195,7 @@ def test_that_rates_set_after_the_checks_are_restored_on_a_later_refusal(tmp_pat
     with ScriptedAutopilot(mode=LOITER) as ap:
         run = Running(ap, tmp_path / "log")
         assert wait_until(lambda: run.comp.phase is Phase.STANDBY, 10.0)
-        n = len(run.comp._rates())
+        n = len(run.comp.ap._rates())
         params_done = max(w for w, _, _ in ap.received_of("PARAM_REQUEST_READ"))
         assert wait_until(lambda: len([m for _, _, m in ap.received_of("COMMAND_LONG")
                                        if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL]) >= n, 5.0)

@@ -5,7 +5,7 @@ import socket
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from companion.link import AutopilotLink  # noqa: E402
+from companion.autopilot.link import AutopilotLink  # noqa: E402
 from sitl.ports import free_udp_port  # noqa: E402
 
 

@@ -171,7 +171,7 @@ def _swarm_file(work: Path, uid: int, uri: str, centre_lat: float, centre_lon: f
 
 def _companion(cfg: Path, inst, log_dir: Path, engage: bool = True) -> subprocess.Popen:
     log_dir.mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([sys.executable, "-m", "companion.px4_companion", "--config", str(cfg), "--id",
+    return subprocess.Popen([sys.executable, "-m", "companion.process", "--config", str(cfg), "--id",
                              str(inst.sysid), "--autopilot", inst.companion_uri, "--log-dir", str(log_dir),
                              *(["--engage"] if engage else [])],
                             stdout=open(log_dir / "stderr.log", "w"), stderr=subprocess.STDOUT)

@@ -101,6 +101,7 @@ class AutopilotState:
     mode: str                       # the autopilot's mode name ("OFFBOARD", "AUTO.LOITER", "GUIDED" ...)
     guided: bool                    # in the mode the companion commands in
     wall_s: float
+    heading_deg: float | None = None    # the autopilot's own compass heading (GLOBAL_POSITION_INT.hdg), degrees
 
     @property
     def ground_speed_mps(self) -> float:
@@ -173,6 +174,10 @@ class Engagement:
     """
 
     request_once: bool = False
+    #: the request also waits until the aircraft is out of any takeoff mode and ``min_rel_alt_m`` up
+    #: (PX4: its takeoff ends in AUTO.LOITER; ArduPlane's TAKEOFF mode never ends by itself, so there
+    #: "in the air" is enough)
+    wait_climb_out: bool = True
     #: the request waits until the aircraft is this high above home and out of any takeoff mode
     min_rel_alt_m: float = 10.0
     engaged: bool = False
@@ -203,7 +208,7 @@ class Engagement:
         if self.requested and not self.operator_left and not s.guided:
             # asked already; a refusal or an operator's choice is respected, never overridden
             return Action.NONE
-        climbing_out = "TAKEOFF" in s.mode.upper() or s.rel_alt_m < self.min_rel_alt_m
+        climbing_out = self.wait_climb_out and ("TAKEOFF" in s.mode.upper() or s.rel_alt_m < self.min_rel_alt_m)
         if self.request_once and not self.requested and not self.operator_left and airborne and ready \
                 and not climbing_out:
             self.requested = True

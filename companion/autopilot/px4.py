@@ -59,6 +59,7 @@ from mavsdk.vehicle import Vehicle
 from ..geo import enu_from_geodetic
 from ..geometry import wrap_pi
 from .base import SEVERITY_INFO, AutopilotInfo, AutopilotRefused, AutopilotState
+from .setpoints import bank_for_course_rate
 from .px4_setpoints import (OBL_ACTIONS, CourseReference, is_offboard, lateral_accel_mirrored, mavsdk_uri,
                             path_setpoint, px4_mode_name)
 
@@ -81,6 +82,8 @@ PARAMS_FLOAT = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_AIRSPD_TRIM", 
                 "FW_CLMBOUT_DIFF", "NAV_ACC_RAD")
 PARAMS_INT = ("COM_OBL_RC_ACT", "COM_RCL_EXCEPT")
 PARAMS_REQUIRED = ("FW_R_LIM", "COM_OF_LOSS_T", "FW_AIRSPD_TRIM")
+#: setpoints streamed before OFFBOARD may be requested (PX4 wants a stream before the switch)
+STREAM_BEFORE_REQUEST = 10
 
 
 class _Origin:
@@ -115,7 +118,20 @@ class _Loop:
 
 
 class PX4Autopilot:
-    """The PX4 backend. ``log(event, reason, **extra)`` receives the backend's decisions."""
+    """The PX4 backend. ``log(event, reason, **extra)`` receives the backend's decisions.
+
+    Polled by the companion's loop like the ArduPlane backend: :meth:`start_connect` finds and
+    checks PX4 in the MAVSDK thread; :meth:`poll` returns ``("ready", info)`` once that is done and
+    ``("state", AutopilotState)`` for the newest position; ``phase`` is ``connecting``, ``ready`` or
+    ``refused`` (``refusal`` says why). :meth:`connect` is the blocking form (tests, tools)."""
+
+    kind = "px4"
+    guided_mode = "OFFBOARD"
+    switch_to = None
+    #: PX4 leaves OFFBOARD by itself COM_OF_LOSS_T after the last setpoint; its mode says so
+    override_lapse_s = None
+    #: no guided fallback point to keep: COM_OBL_RC_ACT decides
+    fallback_lookahead_s = None
 
     def __init__(self, uri: str, sysid: int, *, mirror_lateral_accel: bool | None = None,
                  log: Callable[..., None] | None = None, clock: Callable[[], float] = time.monotonic):
@@ -148,8 +164,47 @@ class PX4Autopilot:
         self.stall_stops = 0
         self._mavsdk = self._system = None
         self._offboard = self._telemetry = self._direct = None
+        self.phase = "connecting"
+        self.refusal: str | None = None
+        self.rejected: dict[str, int] = {}
+        self.batch_size = 0
+        self.streamed = 0
+        self._connecting = None
+        self._hb_wall: float | None = None
+        self._has_state = threading.Event()
 
     # ------------------------------------------------------------------ connect
+    def start_connect(self, timeout_s: float) -> None:
+        """Connect in the MAVSDK thread; :meth:`poll` reports the outcome."""
+        self._connecting = self._loop.submit(self._connect(timeout_s))
+
+    def _connected(self) -> list:
+        fut = self._connecting
+        if fut is None or not fut.done():
+            return []
+        self._connecting = None
+        try:
+            self.info = fut.result()
+        except AutopilotRefused as exc:
+            self.phase, self.refusal = "refused", str(exc)
+            return []
+        except Exception as exc:  # noqa: BLE001 - any MAVSDK failure is a refusal with its reason
+            self.phase, self.refusal = "refused", f"MAVSDK on {self.uri}: {exc!r}"
+            return []
+        info = self.info
+        self.phase = "ready"
+        self.log("ready", f"{info.firmware}: {info.fallback}",
+                 roll_limit_deg=round(math.degrees(info.roll_limit_rad), 1), airspeed_trim_mps=info.airspeed_trim_mps,
+                 speed_commandable=info.speed_commandable, lateral_accel_mirrored=self.mirrored, params=info.params)
+        obl = int(info.params.get("COM_OBL_RC_ACT", -1))
+        if obl in (0, 1, 2):
+            # measured on 1.15.4 SIH: a killed companion left the plane in POSCTL (straight on, no RC)
+            why = (f"COM_OBL_RC_ACT={obl}: after offboard loss PX4 goes to a manual-class mode (without RC "
+                   "the plane flies straight on); set 5 (Hold: loiter) or 3 (Return)")
+            self.log("warning", why)
+            self.status_text(f"ORB{self.sysid}: warning: " + why[:36], 4)
+        return [("ready", info)]
+
     def connect(self, timeout_s: float = 60.0) -> AutopilotInfo:
         try:
             self.info = self._loop.call(self._connect(timeout_s), timeout_s + 30.0)
@@ -258,11 +313,13 @@ class PX4Autopilot:
                 vn_mps=f["vx"] / 100.0, ve_mps=f["vy"] / 100.0, vd_mps=f["vz"] / 100.0,
                 heading_rad=None if hdg == 65535 else wrap_pi(math.pi / 2 - math.radians(hdg / 100.0)),
                 armed=self._armed, in_air=self._in_air, mode="?" if mode is None else px4_mode_name(mode),
-                guided=mode is not None and is_offboard(mode), wall_s=self.clock())
+                guided=mode is not None and is_offboard(mode), wall_s=self.clock(),
+                heading_deg=None if hdg == 65535 else hdg / 100.0)
         try:
             self._states.put_nowait(st)
         except queue.Full:
             pass
+        self._has_state.set()
 
     async def _watch_heartbeat(self) -> None:
         async for m in self._direct.subscribe_message("HEARTBEAT"):
@@ -271,6 +328,7 @@ class PX4Autopilot:
                     continue
                 f = json.loads(m.fields_json)
                 with self._lock:
+                    self._hb_wall = self.clock()
                     self._custom_mode = int(f["custom_mode"])
                     self._armed = bool(int(f["base_mode"]) & 128)
                     if not is_offboard(self._custom_mode):
@@ -304,6 +362,69 @@ class PX4Autopilot:
                     await self._offboard.stop()
                 except Exception:  # noqa: BLE001
                     pass
+
+    # ------------------------------------------------------------------ the companion loop's side
+    def wait(self, timeout_s: float) -> None:
+        self._has_state.wait(timeout_s)
+
+    def poll(self, now: float, stale: bool = False) -> list:  # noqa: ARG002
+        """``("ready", info)`` once connected, then the newest state; ``stale``: we stalled, drop them."""
+        out = self._connected() if self.phase == "connecting" else []
+        self._has_state.clear()
+        if stale:
+            n = 0
+            while True:
+                try:
+                    self._states.get_nowait()
+                    n += 1
+                except queue.Empty:
+                    break
+            self.batch_size = n
+            if n:
+                self.rejected["stale"] = self.rejected.get("stale", 0) + n
+            return out
+        st = self.next_state(0.0) if self.phase == "ready" else None
+        if st is not None:
+            out.append(("state", st))
+        return out
+
+    def timers(self, now: float) -> None:
+        """Nothing: MAVSDK sends our HEARTBEAT and re-sends the offboard setpoint itself."""
+
+    def heartbeat_silent(self, now: float) -> bool:
+        with self._lock:
+            hb = self._hb_wall
+        return hb is None or now - hb > 3.0
+
+    def tick_ready(self) -> bool:
+        return True
+
+    def airborne_problem(self, st: AutopilotState) -> str | None:
+        if not st.armed:
+            return "autopilot disarmed"
+        if not st.in_air:
+            return "PX4 reports landed, not in the air"
+        return None
+
+    def request_problem(self, st: AutopilotState) -> str | None:  # noqa: ARG002
+        """PX4 switches to OFFBOARD only onto a running setpoint stream."""
+        if self.streamed < STREAM_BEFORE_REQUEST:
+            return f"streaming setpoints first ({self.streamed}/{STREAM_BEFORE_REQUEST})"
+        return None
+
+    def engaged(self, alt_m: float) -> None:
+        """Nothing to send: the next command carries the altitude (z)."""
+
+    def disengaged(self, operator_left: bool) -> None:
+        if operator_left:
+            self.stop_commanding("left OFFBOARD: setpoint stream stopped, OFFBOARD never re-requested")
+
+    def release(self) -> None:
+        """Nothing was changed on PX4 that needs restoring."""
+
+    def stats(self) -> dict:
+        return {"setpoints_sent": self.setpoints_sent, "send_errors": self.send_errors,
+                "stall_stops": self.stall_stops, "intake_rejections": dict(self.rejected)}
 
     # ------------------------------------------------------------------ facade
     def next_state(self, timeout_s: float) -> AutopilotState | None:
@@ -362,21 +483,29 @@ class PX4Autopilot:
 
     def standby(self, state: AutopilotState, alt_m: float) -> None:
         """Straight on along the measured course at the mission altitude: the stream OFFBOARD needs."""
+        if self._quiet:
+            return
         self.course_ref.reset()
         self._send_setpoint(state, state.course_rad, 0.0, alt_m)
+        self.streamed += 1
 
-    def command(self, state: AutopilotState, v_mps: float, omega_radps: float, alt_m: float) -> None:
+    def command(self, state: AutopilotState, v_mps: float, omega_radps: float, alt_m: float) -> float:
+        """The path setpoint for ``omega`` (``v`` is not flown: FW_AIRSPD_TRIM). Returns the bank a
+        coordinated turn at ``omega`` needs (logged only: PX4 chooses its own bank)."""
         theta_ref = self.course_ref.update(state.t_s, state.course_rad, omega_radps)
         self._send_setpoint(state, theta_ref, omega_radps, alt_m)
+        return bank_for_course_rate(state.ground_speed_mps, omega_radps)
 
-    def request_guided(self) -> bool:
+    def request_guided(self, on_result: Callable[[bool, str], None] | None = None) -> bool:
         """MAVSDK ``Offboard.start()``: sends the current setpoint and switches to OFFBOARD."""
         try:
             self._loop.call(self._offboard.start(), 10.0)
-            return True
+            ok, why = True, "Offboard.start(): accepted"
         except Exception as exc:  # noqa: BLE001 - refused: reported, never retried by the caller
-            self.log("engage_refused", f"Offboard.start(): {exc}")
-            return False
+            ok, why = False, f"Offboard.start(): {exc}"
+        if on_result is not None:
+            on_result(ok, why)
+        return ok
 
     def set_fallback_loiter(self, centre_lat_deg: float, centre_lon_deg: float, radius_m: float, ccw: bool,
                             alt_m: float) -> None:

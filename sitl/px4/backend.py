@@ -2,7 +2,7 @@
 monitoring API as :class:`sitl.jsbsim.server.SitlServer` and ``sitl.ardupilot.swarm.ArduPlaneSwarm``
 (``vehicles[i].uav_id``, ``vehicles[i].truth``, ``t_s``, ``error``, ``achieved_speedup``, ``build()``,
 ``start()``, ``stop()``, ``truth.csv`` in ``out_dir``), plus ``companion_module``: the companions are
-``companion.px4_companion``. ``build()`` starts one PX4 per UAV (sitl/px4/harness.py) and a thread
+``companion.process`` (``orbit companion``: the PX4 backend is chosen from the heartbeat). ``build()`` starts one PX4 per UAV (sitl/px4/harness.py) and a thread
 that takes them all off; each companion (``--engage``) asks for OFFBOARD once its own aircraft is out
 of its takeoff; ``t_s`` is 0 until every aircraft has finished its takeoff, then PX4 time since
 (estimated as wall time x the speed factor), and the truth is recorded from then on."""
@@ -41,7 +41,7 @@ class _Vehicle:
 
 
 class Px4Backend:
-    companion_module = "companion.px4_companion"
+    companion_module = "companion.process"
 
     def __init__(self, scenario, launcher: Path, out_dir, speed_factor: float, sample_s: float = 0.5):
         ids = [u.id for u in scenario.uavs]

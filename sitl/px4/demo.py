@@ -3,7 +3,7 @@ bundled PX4 scenario (speedup 3 by default), plus each loiter's radius error in 
 
 ``orbit demo --autopilot px4`` (companion/demo.py with :mod:`sitl.px4.backend`): one PX4 SITL (v1.15
 SIH fixed-wing) per UAV (instance = index, sysid = index + 1, home at the UAV's start position), the
-peer-radio relay, and one ``python -m companion.px4_companion --engage`` per UAV, which asks for
+peer-radio relay, and one ``orbit companion --engage`` (``python -m companion.process``) per UAV, which asks for
 OFFBOARD once its aircraft is out of its runway takeoff. The truth is each PX4's GLOBAL_POSITION_INT
 on the harness's GCS link, the state the ``ORB_ST`` its companion reports (forwarded by PX4).
 ``loiters``: each initial / collision-avoidance loiter's radius (circle fit to the flown path) vs R_l.
