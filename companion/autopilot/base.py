@@ -1,49 +1,38 @@
 """What the companion needs from any autopilot: one small interface, the state it reports, and the
 engagement rules every backend shares.
 
-The companion's loop (``companion.process.Companion`` for ArduPlane today, ``companion.px4_companion``
-for PX4 until the two are unified) needs six things of an autopilot, and nothing else:
+One loop (:class:`companion.process.Companion`) drives either backend: :mod:`.ardupilot`
+(ArduPlane, pymavlink) or :mod:`.px4` (PX4, MAVSDK), chosen from the autopilot's HEARTBEAT
+(``autopilot`` field: MAV_AUTOPILOT_ARDUPILOTMEGA or MAV_AUTOPILOT_PX4) or forced with
+``autopilot_type`` in the vehicle config. What the loop needs of an autopilot, and nothing else
+(:class:`Autopilot`):
 
-1. **Identify and check it** -> :meth:`Autopilot.connect` returns :class:`AutopilotInfo` (firmware,
-   vehicle type, roll limit, airspeed range or what the autopilot has instead, how long it keeps
-   the last setpoint before its own fallback) or raises :class:`AutopilotRefused`.
-2. **Its state and clock** -> :meth:`Autopilot.next_state` returns the next :class:`AutopilotState`
-   (position, ground velocity, course, heading, armed, in air, mode, *autopilot time*). The law,
-   the peer bus and every periodic action run on ``state.t_s``; the wall clock only detects silence.
-   One state per new autopilot time: when the telemetry stops, the ticks (and the setpoints) stop.
-3. **Engage/disengage** -> :class:`Engagement` (pure): engaged only while the autopilot is in its
-   guided mode (:attr:`AutopilotInfo.guided_mode`: GUIDED on ArduPlane, OFFBOARD on PX4), armed and
-   in the air; the guided mode is requested at most once (``--engage``), and never again once the
-   operator has left it. :meth:`Autopilot.request_guided` is that one request.
-4. **Send the law's command** -> :meth:`Autopilot.command` ``(v_mps, omega_radps, alt_m)``: the
-   backend turns the turn rate and speed into whatever its autopilot follows, at the mission
-   altitude (relative to home).
-5. **Fallback** -> :meth:`Autopilot.stop_commanding`: go quiet; the autopilot's own safe
-   behaviour takes over after :attr:`AutopilotInfo.setpoint_timeout_s`
-   (:attr:`AutopilotInfo.fallback` says what it does).
-6. **Report to the ground station** -> :meth:`Autopilot.status_text` (STATUSTEXT) and
+1. **Identify and check it**: the backend connects by itself while polled (``phase``:
+   connecting, checking, ready, refused with ``refusal``) and reports ``("ready", AutopilotInfo)``
+   (firmware, roll limit, airspeed range, how long it keeps the last setpoint, its fallback).
+2. **Its state and clock**: :meth:`Autopilot.poll` returns ``("state", AutopilotState)`` per new
+   autopilot time (position, ground velocity, course, heading, armed, in air, mode, *autopilot
+   time*). The law, the peer bus and every periodic action run on ``state.t_s``; the wall clock
+   only detects silence (:meth:`Autopilot.heartbeat_silent`, the loop's own stall check). Also
+   ``("stale", why)`` (stalled telemetry) and ``("reboot", why)`` (its clock went back).
+3. **Engage/disengage**: :class:`Engagement` (pure): engaged only while the autopilot is in its
+   guided mode (GUIDED on ArduPlane, OFFBOARD on PX4), armed and in the air
+   (:meth:`Autopilot.airborne_problem` says why not); the guided mode is requested at most once
+   (``--engage``, :meth:`Autopilot.request_guided`, when :meth:`Autopilot.request_problem` is None),
+   and never again once the operator has left it.
+4. **Send the law's command**: :meth:`Autopilot.command` ``(state, v_mps, omega_radps, alt_m)``:
+   ArduPlane: the bank for the turn rate (``setpoints.TurnEfficiency``) as SET_ATTITUDE_TARGET plus
+   GUIDED_CHANGE_SPEED; PX4: a path point with its tangent velocity and the sign-corrected
+   curvature. :meth:`Autopilot.engaged` / :meth:`Autopilot.disengaged` /
+   :meth:`Autopilot.standby` (PX4's pre-OFFBOARD stream) frame it.
+5. **Fallback**: going quiet is enough: the autopilot's own safe behaviour takes over after
+   :attr:`AutopilotInfo.setpoint_timeout_s`. ArduPlane loiters its guided point, which the loop
+   keeps on the law's circle (:meth:`Autopilot.set_fallback_loiter`, DO_REPOSITION, planned
+   ``fallback_lookahead_s`` ahead); ``override_lapse_s`` is how long a tick gap may be before
+   that fallback has flown the aircraft (the loop then re-joins through a fresh law). PX4 leaves
+   OFFBOARD after COM_OF_LOSS_T and does COM_OBL_RC_ACT (both None: nothing to keep).
+6. **Report to the ground station**: :meth:`Autopilot.status_text` (STATUSTEXT) and
    :meth:`Autopilot.report_state` (the law's state, NAMED_VALUE_INT ``ORB_ST``, -1 = not engaged).
-
-How today's ArduPlane path (``companion/process.py`` + ``companion/link.py`` on pymavlink) maps onto it
------------------------------------------------------------------------------------------------
-- ``connect``: CONNECTING/CHECKING phases: the autopilot's own HEARTBEAT (sysid, component 1,
-  MAV_TYPE_FIXED_WING, MAV_AUTOPILOT_ARDUPILOTMEGA), SET_MESSAGE_INTERVAL for GLOBAL_POSITION_INT,
-  ATTITUDE and HEARTBEAT, then PARAM_VALUE of ROLL_LIMIT_DEG, AIRSPEED_MIN/MAX (aliases
-  LIM_ROLL_CD, ARSPD_FBW_MIN/MAX) and WP_LOITER_RAD. ``guided_mode = "GUIDED"`` (custom_mode 15),
-  ``speed_commandable = True``, ``setpoint_timeout_s = 3.0`` (the fixed attitude-override timeout).
-- ``next_state``: one state per new GLOBAL_POSITION_INT (``time_boot_ms`` is ``t_s``), heading
-  from ATTITUDE.yaw, armed from HEARTBEAT.base_mode, in air from EXTENDED_SYS_STATE (or height and
-  speed when it is not sent), mode = HEARTBEAT.custom_mode.
-- ``request_guided``: COMMAND_LONG DO_SET_MODE GUIDED, with ACK and retries.
-- ``command``: the bank for the turn rate (``setpoints.TurnEfficiency`` + ``clamp_bank``) as
-  SET_ATTITUDE_TARGET mask 198; GUIDED_CHANGE_SPEED on change (``SpeedGate``);
-  GUIDED_CHANGE_ALTITUDE at engagement.
-- ``fallback``: DO_REPOSITION kept on the loiter the law is flying (``law.fallback_loiter``), so
-  when the override lapses after 3 s ArduPlane loiters on the planned circle. The backend then
-  needs the law's fallback circle: :meth:`Autopilot.set_fallback_loiter` (a no-op on PX4).
-- ``status_text``/``report_state``: ``AutopilotLink.statustext`` / ``named_value_int("ORB_ST")``.
-
-The PX4 backend (``companion.autopilot.px4``) implements the same on MAVSDK.
 """
 from __future__ import annotations
 
@@ -117,38 +106,69 @@ class AutopilotState:
 
 @runtime_checkable
 class Autopilot(Protocol):
-    """A backend. Synchronous; thread-safe where it says so. Nothing here raises on hostile input."""
+    """A backend, polled by the companion's single-threaded loop. Nothing here raises on hostile input."""
 
+    kind: str                          # "ardupilot" | "px4"
+    guided_mode: str                   # the mode in which the companion commands: GUIDED / OFFBOARD
+    phase: str                         # "connecting" | "checking" | "ready" | "refused"
+    refusal: str | None
+    switch_to: str | None              # the heartbeat is another autopilot's: the loop switches backend
     info: AutopilotInfo | None
+    override_lapse_s: float | None
+    fallback_lookahead_s: float | None
+    rejected: dict[str, int]           # frames not taken, by reason
+    batch_size: int                    # frames (or states) the last poll read
 
-    def connect(self, timeout_s: float) -> AutopilotInfo:
-        """Find and check the autopilot; raise :class:`AutopilotRefused` with the reason."""
+    def wait(self, timeout_s: float) -> None:
+        """Block until something may have arrived, at most ``timeout_s`` (wall)."""
 
-    def next_state(self, timeout_s: float) -> AutopilotState | None:
-        """The next state with a newer autopilot time, or None when none came within ``timeout_s``."""
+    def poll(self, now: float, stale: bool = False) -> list:
+        """What arrived: ``(kind, payload)`` items; ``stale``: the loop stalled, take no position."""
 
-    def request_guided(self) -> bool:
-        """Ask once for the guided mode (the caller enforces "once": :class:`Engagement`)."""
+    def timers(self, now: float) -> None:
+        """Periodic work on the wall clock: our heartbeat, retries, connect and check timeouts."""
 
-    def command(self, state: AutopilotState, v_mps: float, omega_radps: float, alt_m: float) -> None:
-        """Fly the law's ``(v, omega)`` from ``state`` at ``alt_m`` above home (one tick)."""
+    def heartbeat_silent(self, now: float) -> bool:
+        """No autopilot heartbeat for too long."""
 
-    def standby(self, state: AutopilotState, alt_m: float) -> None:
-        """One tick while not engaged (PX4: the setpoint stream OFFBOARD needs before it is selected;
-        ArduPlane: nothing)."""
+    def tick_ready(self) -> bool:
+        """The telemetry may drive ticks (ArduPlane: once the clock's rate is known)."""
 
-    def set_fallback_loiter(self, centre_lat_deg: float, centre_lon_deg: float, radius_m: float, ccw: bool,
-                            alt_m: float) -> None:
+    def airborne_problem(self, st: AutopilotState) -> str | None:
+        """Why this aircraft must not be engaged now (None: armed and in the air)."""
+
+    def request_problem(self, st: AutopilotState) -> str | None:
+        """Why the guided mode may not be requested yet (PX4: the stream must run first)."""
+
+    def request_guided(self, on_result) -> None:
+        """Ask once for the guided mode; ``on_result(ok, why)`` when answered."""
+
+    def engaged(self, alt_m: float) -> None:
+        """A (fresh) engagement starts (ArduPlane: GUIDED_CHANGE_ALTITUDE)."""
+
+    def disengaged(self, operator_left: bool) -> None:
+        """Commanding ended; ``operator_left``: the pilot took the autopilot out of the guided mode."""
+
+    def standby(self, st: AutopilotState, alt_m: float) -> None:
+        """One tick while not engaged (PX4: the setpoint stream OFFBOARD needs; ArduPlane: nothing)."""
+
+    def command(self, st: AutopilotState, v_mps: float, omega_radps: float, alt_m: float) -> float:
+        """Fly the law's ``(v, omega)`` from ``st`` at ``alt_m`` above home; returns the bank (rad) logged."""
+
+    def set_fallback_loiter(self, lat_deg: float, lon_deg: float, radius_m: float, ccw: bool, alt_m: float) -> None:
         """Where the autopilot should loiter if we go quiet (ArduPlane DO_REPOSITION; PX4: no-op)."""
-
-    def stop_commanding(self, reason: str) -> None:
-        """Go quiet: no more setpoints; the autopilot's fallback takes over after its timeout."""
 
     def status_text(self, text: str, severity: int = SEVERITY_INFO) -> None:
         """A STATUSTEXT for the ground station."""
 
     def report_state(self, law_mode: int, t_s: float) -> None:
         """The law's state for the ground station / SITL truth (NAMED_VALUE_INT ORB_ST; -1 = none)."""
+
+    def release(self) -> None:
+        """Refusing: undo what we changed on the autopilot (ArduPlane: the telemetry rates)."""
+
+    def stats(self) -> dict:
+        """Counters for the final ``stats`` decision."""
 
     def close(self) -> None:
         """Stop everything; no mode change."""
