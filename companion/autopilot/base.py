@@ -1,7 +1,7 @@
 """What the companion needs from any autopilot: one small interface, the state it reports, and the
 engagement rules every backend shares.
 
-One loop (:class:`companion.process.Companion`) drives either backend: :mod:`.ardupilot`
+One loop (:class:`companion.loop.Companion`) drives either backend: :mod:`.ardupilot`
 (ArduPlane, pymavlink) or :mod:`.px4` (PX4, MAVSDK), chosen from the autopilot's HEARTBEAT
 (``autopilot`` field: MAV_AUTOPILOT_ARDUPILOTMEGA or MAV_AUTOPILOT_PX4) or forced with
 ``autopilot_type`` in the vehicle config. What the loop needs of an autopilot, and nothing else
