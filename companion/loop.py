@@ -29,7 +29,7 @@ from .autopilot.setpoints import Periodic
 from .law import CoordinationLaw
 from .logs import CompanionLogs
 from .params import ConfigError
-from .peerbus import PeerBus, PeerBusError, make_transport
+from .peers import PeerBus, PeerBusError, make_transport
 from .tick import TickMixin
 from .types import Command
 from .vehicle import VehicleConfig

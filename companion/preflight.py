@@ -301,7 +301,7 @@ def check_swarm(readouts: list[Readout], configs: list) -> list[Item]:
 
 def listen_peers(cfg, expect: list[int], listen_s: float) -> Item:
     """Join the peer bus as an observer and report which vehicles are heard."""
-    from .peerbus import PeerBus, make_transport
+    from .peers import PeerBus, make_transport
 
     if listen_s <= 0 or not expect:
         return Item("PEERS_HEARD", WARN, "peer bus not checked", "run with --listen-s 5 while the companions run")

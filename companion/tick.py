@@ -9,7 +9,7 @@ import time
 from .autopilot.base import SEVERITY_WARNING, AutopilotState
 from .geo import enu_from_geodetic, geodetic_from_enu
 from .logs import own_row, peer_rows
-from .peerbus import PeerBusError
+from .peers import PeerBusError
 from .types import OwnState
 
 #: the fallback circle is re-sent once its centre moved this fraction of R_l (at most once a second)

@@ -148,7 +148,7 @@ def parse_mission(data: Any) -> Mission:
 
 
 def parse_peers(data: Any, default_ids: tuple[int, ...] | None, own_id: int) -> Peers:
-    from .peerbus import PeerBusError, parse_transport_uri
+    from .peers import PeerBusError, parse_transport_uri
     required = {"uri"} | (set() if default_ids else {"swarm_ids"})
     d = check_keys("peers", data, {"uri", "swarm_ids", "timeout_s", "rate_hz", "signing_key_hex"}, required)
     uri = d["uri"]

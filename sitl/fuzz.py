@@ -4,7 +4,7 @@
   ``orbit companion``) over real UDP against :class:`~sitl.scripted_autopilot.ScriptedAutopilot`;
   the forged frames come from the autopilot's own address (a forger on the link; a few from another
   address) while the genuine telemetry flows.
-- :func:`fuzz_peer_bus`: a :class:`~companion.peerbus.PeerBus` fed datagrams in-process (its
+- :func:`fuzz_peer_bus`: a :class:`~companion.peers.PeerBus` fed datagrams in-process (its
   transports only move bytes; ``poll`` parses each datagram afresh), signed or not, with a genuine
   peer publishing in between.
 - :func:`fuzz_relay`: the peer radio (real UDP) with two genuine buses and a hostile socket.
@@ -27,7 +27,7 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mav  # noqa: E402
 
-from companion.peerbus import MemoryHub, Mode, PeerBus, make_transport, orbit_payload  # noqa: E402
+from companion.peers import MemoryHub, Mode, PeerBus, make_transport, orbit_payload  # noqa: E402
 from sitl.peer_radio import PeerRadio  # noqa: E402
 from sitl.scripted_autopilot import LOITER, ScriptedAutopilot  # noqa: E402
 

@@ -35,7 +35,7 @@ import threading
 import time
 from typing import Callable
 
-from companion.peerbus import (MSG_ID_DEBUG_FLOAT_ARRAY, MSG_ID_GLOBAL_POSITION_INT, OrbitMessage,
+from companion.peers import (MSG_ID_DEBUG_FLOAT_ARRAY, MSG_ID_GLOBAL_POSITION_INT, OrbitMessage,
                                decode_global_position, decode_orbit, parse_datagram)
 
 _EARTH_RADIUS_M = 6371008.8

@@ -17,7 +17,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mav  # noqa: E402
 
 from companion.demo import Swarm, fly  # noqa: E402
-from companion.peerbus import orbit_payload  # noqa: E402
+from companion.peers import orbit_payload  # noqa: E402
 from companion.scenario import parse_scenario  # noqa: E402
 from sitl.faults import LinkProxy  # noqa: E402
 from sitl.record import read_trajectory, summarize  # noqa: E402

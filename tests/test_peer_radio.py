@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from companion.peerbus import Mode, PeerBus, RelayTransport, make_transport
+from companion.peers import Mode, PeerBus, RelayTransport, make_transport
 from sitl import peer_radio
 from sitl.peer_radio import PeerRadio
 from tests.helpers import wait_until as wait_for

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from companion.peerbus import (COMPONENT_ID, ORBIT_FORMAT_VERSION, SEQ_MODULO, MemoryHub, Mode, PeerBus,
+from companion.peers import (COMPONENT_ID, ORBIT_FORMAT_VERSION, SEQ_MODULO, MemoryHub, Mode, PeerBus,
                                PeerBusError, Slot, make_transport, orbit_payload, parse_transport_uri)
 from sitl.peer_radio import PeerRadio
 

@@ -9,7 +9,7 @@ import yaml
 
 from companion.demo import swarm_dict
 from sitl.ports import free_port_block
-from companion.peerbus import PeerBus, make_transport
+from companion.peers import PeerBus, make_transport
 from companion.scenario import parse_scenario
 from companion.types import Mode
 from sitl.jsbsim.server import SitlServer
