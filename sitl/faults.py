@@ -181,8 +181,8 @@ def min_separation_of(rows) -> float:
 
 def run_one(seed: int, fault: Fault, out_dir: str, n: int = 3, speedup: float = 8.0, settle_s: float = 20.0) -> RunResult:
     """Fly one swarm with one fault; never raises (an error is recorded in the result)."""
-    from companion.demo import Swarm
-    from sitl.record import read_trajectory
+    from sitl.demo import Swarm
+    from companion.field.record import read_trajectory
 
     res = RunResult(seed, fault.kind, fault.value, fault.at_s, n)
     out = Path(out_dir)

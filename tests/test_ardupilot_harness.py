@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from companion.cli import main as orbit_main
-from companion.demo import Swarm
+from sitl.demo import Swarm
 from companion.scenario import parse_scenario
 
 BIN = os.environ.get("ORBIT_ARDUPLANE")
@@ -316,7 +316,7 @@ def test_that_the_companion_never_engages_a_disarmed_aircraft_on_the_ground(tmp_
 
     from pymavlink import mavutil
 
-    from companion.demo import swarm_dict
+    from sitl.demo import swarm_dict
     from sitl.ardupilot.launcher import ArduPlaneProcess, InstanceBlock, InstanceSpec, default_plane_parm, \
         resolve_binary
     from sitl.ports import free_udp_port
@@ -390,7 +390,7 @@ def test_that_the_companion_never_engages_a_disarmed_aircraft_on_the_ground(tmp_
 def test_that_preflight_reads_mav_sysid_from_arduplane_4_7_and_passes_the_sysid_check(tmp_path):
     import subprocess
 
-    from companion.demo import swarm_dict
+    from sitl.demo import swarm_dict
     from sitl.ardupilot.launcher import ArduPlaneProcess, InstanceBlock, InstanceSpec, default_plane_parm, \
         resolve_binary
 

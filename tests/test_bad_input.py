@@ -182,7 +182,7 @@ def files(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("bad")
     files = dict(FILES)
     # a swarm as large as the demo flies on this machine, and one more UAV (machine-independent cases)
-    from companion.demo import DEMO_UAVS_PER_CORE
+    from sitl.demo import DEMO_UAVS_PER_CORE
     from companion.scenario import dump_scenario_dict, load_scenario
     from sitl.generate import ring_starts
     params = load_scenario(SCENARIO).params

@@ -16,11 +16,11 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mav  # noqa: E402
 
-from companion.demo import Swarm, fly  # noqa: E402
+from sitl.demo import Swarm, fly  # noqa: E402
 from companion.peers import orbit_payload  # noqa: E402
 from companion.scenario import parse_scenario  # noqa: E402
 from sitl.faults import LinkProxy  # noqa: E402
-from sitl.record import read_trajectory, summarize  # noqa: E402
+from companion.field.record import read_trajectory, summarize  # noqa: E402
 
 SPEEDUP = 8.0
 FAST = {"name": "fast3", "circle": {"center_m": [0, 0], "radius_m": 400.0},
@@ -169,7 +169,7 @@ def run_companion(tmp_path, autopilot_uri, engage=True, timeout_s=20.0):
     import sys
 
     import yaml
-    from companion.demo import swarm_dict
+    from sitl.demo import swarm_dict
     sc = scenario(uavs=FAST["uavs"][:1])
     (tmp_path / "swarm.yaml").write_text(yaml.safe_dump(swarm_dict(sc, {1: autopilot_uri}, "relay:127.0.0.1:9")))
     cmd = [sys.executable, "-m", "companion.process", "--config", str(tmp_path / "swarm.yaml"), "--id", "1",

@@ -5,7 +5,7 @@ import sys
 
 import yaml
 
-from companion.demo import auto_scale, scale_scenario
+from sitl.demo import auto_scale, scale_scenario
 from companion.scenario import load_scenario
 
 from tests.conftest import SMALL_DEMO as SMALL

@@ -6,7 +6,7 @@ import sys
 import pytest
 import yaml
 
-from companion.envelope import envelope
+from companion.field.envelope import envelope
 from tests.helpers import paper_params
 
 

@@ -3,7 +3,7 @@ from collections import Counter
 
 from companion.scenario import load_scenario
 from sitl.kinematic import simulate
-from sitl.record import summarize
+from companion.field.record import summarize
 
 
 def test_the_paper_scenario_converges_with_the_loiters_the_paper_describes():

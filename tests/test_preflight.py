@@ -7,7 +7,7 @@ import sys
 import pytest
 import yaml
 
-from companion.demo import swarm_dict
+from sitl.demo import swarm_dict
 from sitl.ports import free_port_block
 from companion.peers import PeerBus, make_transport
 from companion.scenario import parse_scenario

@@ -21,7 +21,7 @@ import yaml
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mav  # noqa: E402
 
-from companion.demo import swarm_dict  # noqa: E402
+from sitl.demo import swarm_dict  # noqa: E402
 from companion.scenario import parse_scenario  # noqa: E402
 
 pytest.importorskip("serial", reason="pyserial is what opens serial autopilot links")

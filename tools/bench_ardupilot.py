@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from companion.demo import Swarm, auto_scale, for_airframe, scale_scenario  # noqa: E402
+from sitl.demo import Swarm, auto_scale, for_airframe, scale_scenario  # noqa: E402
 from companion.scenario import load_scenario, parse_scenario  # noqa: E402
 from sitl.ardupilot.swarm import backend_factory  # noqa: E402
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from companion.demo import Swarm, auto_scale, scale_scenario  # noqa: E402
+from sitl.demo import Swarm, auto_scale, scale_scenario  # noqa: E402
 from companion.scenario import load_scenario  # noqa: E402
 
 

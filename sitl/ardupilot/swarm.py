@@ -1,6 +1,6 @@
 """A swarm of real ArduPlane SITL aircraft: launch, physics, takeoff, monitoring, truth, shutdown.
 
-:class:`ArduPlaneSwarm` is a SITL backend for :class:`companion.demo.Swarm` with the monitoring API of
+:class:`ArduPlaneSwarm` is a SITL backend for :class:`sitl.swarm_harness.Swarm` with the monitoring API of
 :class:`sitl.jsbsim.server.SitlServer` (``vehicles[i].uav_id``, ``vehicles[i].truth``, ``t_s``,
 ``error``, ``achieved_speedup``, ``build()``, ``start()``, ``stop()``, ``truth.csv`` in ``out_dir``):
 
@@ -598,7 +598,7 @@ class ArduPlaneSwarm:
 
 
 def backend_factory(arduplane: str | None, fdm: str = "jsbsim", **kwargs):
-    """For :class:`companion.demo.Swarm`'s ``backend``: resolves the binary now (a ConfigError for
+    """For :class:`sitl.swarm_harness.Swarm`'s ``backend``: resolves the binary now (a ConfigError for
     a missing or bad one, before anything starts) and builds the swarm later."""
     from .launcher import resolve_binary
     binary = resolve_binary(arduplane)

@@ -1,4 +1,4 @@
-"""PX4 SITL as a backend of :class:`companion.demo.Swarm` (``orbit demo --autopilot px4``): the same
+"""PX4 SITL as a backend of :class:`sitl.swarm_harness.Swarm` (``orbit demo --autopilot px4``): the same
 monitoring API as :class:`sitl.jsbsim.server.SitlServer` and ``sitl.ardupilot.swarm.ArduPlaneSwarm``
 (``vehicles[i].uav_id``, ``vehicles[i].truth``, ``t_s``, ``error``, ``achieved_speedup``, ``build()``,
 ``start()``, ``stop()``, ``truth.csv`` in ``out_dir``), plus ``companion_module``: the companions are
@@ -166,7 +166,7 @@ class Px4Backend:
 
 
 def backend_factory(px4: str | None):
-    """For :class:`companion.demo.Swarm`'s ``backend``: resolves the launcher now (ConfigError)."""
+    """For :class:`sitl.swarm_harness.Swarm`'s ``backend``: resolves the launcher now (ConfigError)."""
     try:
         launcher = find_px4(px4)
     except Px4Missing as exc:

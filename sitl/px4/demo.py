@@ -1,7 +1,7 @@
 """``python -m sitl.px4.demo [SCENARIO] [orbit demo options]``: ``orbit demo --autopilot px4`` on the
 bundled PX4 scenario (speedup 3 by default), plus each loiter's radius error in ``summary.json``.
 
-``orbit demo --autopilot px4`` (companion/demo.py with :mod:`sitl.px4.backend`): one PX4 SITL (v1.15
+``orbit demo --autopilot px4`` (sitl/demo.py with :mod:`sitl.px4.backend`): one PX4 SITL (v1.15
 SIH fixed-wing) per UAV (instance = index, sysid = index + 1, home at the UAV's start position), the
 peer-radio relay, and one ``orbit companion --engage`` (``python -m companion.process``) per UAV, which asks for
 OFFBOARD once its aircraft is out of its runway takeoff. The truth is each PX4's GLOBAL_POSITION_INT
@@ -70,8 +70,8 @@ def loiter_errors(rows, r_l_m: float, settle_s: float = 10.0, min_arc_s: float =
 def main(argv: list[str] | None = None) -> int:
     """``orbit demo SCENARIO --autopilot px4 ...`` (default scenario: px4_3uav, --speedup 3), then the
     loiters' radius errors from its trajectory.csv added to its summary.json."""
-    from companion.demo import main as demo_main
-    from sitl.record import read_trajectory
+    from sitl.demo import main as demo_main
+    from companion.field.record import read_trajectory
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0].startswith("-"):
         args.insert(0, str(BUNDLED_SCENARIO))

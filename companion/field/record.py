@@ -263,3 +263,34 @@ def _plot_child(conn) -> None:
         conn.send(None)
     except Exception as exc:  # noqa: BLE001 - reported by the parent, one line
         conn.send(f"{type(exc).__name__}: {exc}")
+
+
+def print_table(summary: dict, out: Path | None = None) -> None:
+    """The one-screen result table."""
+    from rich.console import Console
+    from rich.table import Table
+
+    run = summary["run"]
+    t = Table(title=f"{run.get('scenario', '')} ({run.get('source', '')})", title_justify="left")
+    for col in ("UAV", "on circle at (s)", "CA loops", "initial loiter (s)", "cruise (s)",
+                "coll. avoid. (s)", "final appr. (s)"):
+        t.add_column(col, justify="right")
+    for u in sorted(summary["uavs"], key=lambda u: int(u["id"])):
+        ts = u["time_in_state_s"]
+        t.add_row(str(u["id"]), "-" if u["t_on_circle_s"] is None else f"{u['t_on_circle_s']:.1f}",
+                  str(u["ca_loops"]), f"{ts['INITIAL_LOITER']:.0f}", f"{ts['CRUISE']:.0f}",
+                  f"{ts['COLLISION_AVOIDANCE']:.0f}", f"{ts['FINAL_APPROACH']:.0f}")
+    c = Console(soft_wrap=True)   # long lines stay one line when piped (no wrap at 80 columns)
+    c.print(t)
+    ms = run["min_separation_m"]
+    pair = run["min_separation_pair"]
+    pair_s = f"UAVs {pair[0]} and {pair[1]}" if isinstance(pair, (list, tuple)) and len(pair) == 2 else "-"
+    t_all = run["t_all_on_circle_s"]
+    c.print(f"all on circle at: {'never' if t_all is None else f'{t_all} s'}   "
+            f"min separation: {ms} m at t={run['min_separation_t_s']} s ({pair_s})   "
+            f"safety distance: {run['safety_distance_m']} m")
+    c.print(f"samples below safety distance: {run['samples_below_safety_distance']}   "
+            f"bound violations: {run['bound_violations']}   radius error on circle: max {run['radius_error_max_m']} m, "
+            f"rms {run['radius_error_rms_m']} m   smallest gap on circle: {run['min_gap_on_circle_m']} m")
+    verdict = "[green]CONVERGED, no violation[/]" if run["ok"] else "[red]NOT OK[/] (not converged or a violation)"
+    c.print(verdict + (f"   outputs: {out}/" if out else ""))

@@ -13,9 +13,9 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .law import CoordinationLaw
-from .params import Airframe, Circle, ConfigError, Coordination, LawParams
-from .types import Mode, OwnState, PeerState
+from ..law import CoordinationLaw
+from ..params import Airframe, Circle, ConfigError, Coordination, LawParams
+from ..types import Mode, OwnState, PeerState
 
 NAN = float("nan")
 
@@ -131,7 +131,7 @@ def replay(path: Path, v_tol: float = 2e-3, w_tol: float = 2e-5) -> tuple[int, l
 
 def add_arguments(p) -> None:
     p.add_argument("log", nargs="+", help="companion log directory (or inputs.jsonl); several allowed")
-    from .argcheck import integer
+    from ..argcheck import integer
     p.add_argument("--show", type=integer(0, example="20"), default=20, help="differences to print per log (default 20)")
 
 

@@ -18,7 +18,7 @@ import time
 from dataclasses import dataclass, field
 
 from .envelope import envelope
-from .params import ConfigError
+from ..params import ConfigError
 
 PASS, WARN, FAIL = "PASS", "WARN", "FAIL"
 #: less wind margin than this (m/s) is a warning: a gust or a wind estimate error breaks the envelope
@@ -69,7 +69,7 @@ def sysid_param(params: dict[str, float]) -> tuple[str, float] | None:
 
 def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout:
     """Connect, lock onto the autopilot's heartbeat, read the parameters and telemetry we check."""
-    from .autopilot.link import AutopilotLink, is_autopilot_heartbeat, mavlink
+    from ..autopilot.link import AutopilotLink, is_autopilot_heartbeat, mavlink
 
     r = Readout(vehicle_id)
     link = AutopilotLink(uri, own_sysid=vehicle_id, target_sysid=vehicle_id, observe_all=True)   # sees every sysid
@@ -144,8 +144,8 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
 
 def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
     """Every per-aircraft item, from one readout and the vehicle's config."""
-    from .geo import enu_from_geodetic
-    from .autopilot.link import mavlink
+    from ..geo import enu_from_geodetic
+    from ..autopilot.link import mavlink
 
     items: list[Item] = []
     add = lambda *a: items.append(Item(*a))  # noqa: E731
@@ -301,7 +301,7 @@ def check_swarm(readouts: list[Readout], configs: list) -> list[Item]:
 
 def listen_peers(cfg, expect: list[int], listen_s: float) -> Item:
     """Join the peer bus as an observer and report which vehicles are heard."""
-    from .peers import PeerBus, make_transport
+    from ..peers import PeerBus, make_transport
 
     if listen_s <= 0 or not expect:
         return Item("PEERS_HEARD", WARN, "peer bus not checked", "run with --listen-s 5 while the companions run")
@@ -346,7 +346,7 @@ def add_arguments(p) -> None:
     g.add_argument("--swarm", help="swarm YAML: check every vehicle it lists")
     g.add_argument("--config", help="one vehicle's config YAML (with --autopilot)")
     p.add_argument("--autopilot", help="MAVLink URI of that vehicle's autopilot (default: the config's)")
-    from .argcheck import real
+    from ..argcheck import real
     p.add_argument("--wind-mps", type=real(0, 60, example="5"), default=0.0,
                    help="wind to check the envelope against, m/s (default 0)")
     p.add_argument("--listen-s", type=real(0, 600, example="5"), default=5.0,
@@ -356,7 +356,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from .vehicle import load_vehicle_config, swarm_ids_of
+    from ..vehicle import load_vehicle_config, swarm_ids_of
 
     if args.swarm:
         ids = swarm_ids_of(args.swarm)

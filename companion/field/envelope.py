@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .params import ConfigError, LawParams
+from ..params import ConfigError, LawParams
 
 G = 9.80665
 
@@ -64,19 +64,19 @@ def envelope(params: LawParams, wind_mps: float, roll_limit_deg: float = 45.0) -
 
 
 def _load_params(path: str) -> LawParams:
-    from .yamlfile import read_yaml
+    from ..yamlfile import read_yaml
 
     data = read_yaml(path, "a scenario or vehicle config YAML file")
     if isinstance(data, dict) and "uavs" in data:
-        from .scenario import parse_scenario
+        from ..scenario import parse_scenario
         return parse_scenario(data, path).params
-    from .vehicle import parse_vehicle_config  # the companion's vehicle or swarm config (shared blocks)
+    from ..vehicle import parse_vehicle_config  # the companion's vehicle or swarm config (shared blocks)
     return parse_vehicle_config(data, None, path, id_flag=None).params
 
 
 def add_arguments(p) -> None:
     p.add_argument("config", help="scenario or vehicle config YAML")
-    from .argcheck import real
+    from ..argcheck import real
     p.add_argument("--wind-mps", type=real(0, 60, example="5"), default=0.0, help="steady wind speed, m/s (default 0)")
     p.add_argument("--roll-limit-deg", type=real(0, 90, lo_open=True, hi_open=True, example="45"), default=45.0,
                    help="the autopilot's ROLL_LIMIT_DEG (default 45, ArduPlane's default)")

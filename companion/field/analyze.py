@@ -24,9 +24,9 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from .params import ConfigError
+from ..params import ConfigError
 from .replay import bad_record, params_from_log, read_jsonl
-from .types import Mode
+from ..types import Mode
 
 G = 9.80665
 
@@ -283,7 +283,7 @@ def saturation(c: CompanionLog) -> dict:
 def add_arguments(p) -> None:
     p.add_argument("log", nargs="+", help="demo output dir, or companion log dirs (inputs.jsonl, decisions.jsonl)")
     p.add_argument("--out", default=None, help="output directory (default: <first log>/analysis)")
-    from .argcheck import real
+    from ..argcheck import real
     p.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=0.5,
                    help="sample period of the rows built from companion logs, s (default 0.5)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -291,10 +291,10 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from sitl.record import plot, read_trajectory, summarize, write_summary, write_trajectory
-    from .cli import print_table
+    from .record import plot, read_trajectory, summarize, write_summary, write_trajectory
+    from .record import print_table
 
-    from .argcheck import out_dir
+    from ..argcheck import out_dir
 
     def say(text: str) -> None:
         if not getattr(args, "quiet", False):

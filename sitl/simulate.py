@@ -1,0 +1,55 @@
+"""``orbit simulate [SCENARIO]``: fly a scenario on the kinematic simulator (paper eq. 1) and write
+``trajectory.csv``, ``summary.json``, ``decisions.log``, plots and the table (exit 0 ok, 1 not
+converged or a violation, 2 bad input)."""
+from __future__ import annotations
+
+import sys
+
+EXIT_OK, EXIT_FAIL = 0, 1
+
+
+def add_arguments(s) -> None:
+    from companion.argcheck import real
+    s.add_argument("scenario", nargs="?", default=None,
+                   help="scenario YAML (default: the bundled paper scenario, 10 UAVs)")
+    s.add_argument("--out", default="out/simulate", help="output directory (default out/simulate)")
+    s.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=0.5,
+                   help="trajectory sample period, s (default 0.5)")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    from companion.argcheck import out_dir
+    from companion.field.record import BackgroundPlot, print_table, summarize, write_summary, write_trajectory
+    from companion.progress import Progress
+    from companion.scenario import check_starts, load_scenario
+
+    from .kinematic import simulate
+
+    scenario = load_scenario(args.scenario)
+    for w in check_starts(scenario):
+        sys.stderr.write(f"orbit simulate: warning: {w}\n")
+    out = out_dir(args.out, "--out")
+    n = len(scenario.uavs)
+    plotter = None if args.no_plots else BackgroundPlot()   # matplotlib loads while the swarm flies
+    with Progress("simulate", scenario.sim.t_max_s, disable=args.quiet) as prog:
+        def progress(t_s, n_on):
+            prog.update(t_s, f"{n_on}/{n} on circle")
+
+        res = simulate(scenario, sample_s=args.sample_s, progress=progress)
+    summary = summarize(res.rows, scenario.params, bound_violations=res.bound_violations,
+                        min_sep=(res.min_sep_m, res.min_sep_t_s, res.min_sep_pair),
+                        violation_steps=res.violation_steps, t_end_s=res.t_end_s)
+    summary["run"]["scenario"] = scenario.name
+    summary["run"]["source"] = "kinematic"
+    if plotter is not None:
+        plotter.submit(out, res.rows, scenario.params, summary, scenario.name)
+    write_trajectory(out / "trajectory.csv", res.rows)
+    write_summary(out / "summary.json", summary)
+    (out / "decisions.log").write_text("".join(f"{tr.t_s:9.2f} uav {tr.uav_id:3d} {tr.mode:20s} {tr.reason}\n"
+                                               for tr in res.transitions))
+    print_table(summary, out)
+    if plotter is not None and (err := plotter.wait()) is not None:
+        sys.stderr.write(f"orbit simulate: plots not written: {err}\n")
+    return EXIT_OK if summary["run"]["ok"] else EXIT_FAIL
