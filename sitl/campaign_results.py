@@ -1,0 +1,206 @@
+"""A campaign's results: the per-case CSV (written and read back), the summary over the
+rows, and the plots."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any, Iterable
+
+from companion.params import ConfigError, LawParams
+from .campaign_spec import COLUMNS, capacity
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def _quantile(xs: list[float], q: float) -> float | None:
+    if not xs:
+        return None
+    xs = sorted(xs)
+    k = (len(xs) - 1) * q
+    lo, hi = math.floor(k), math.ceil(k)
+    return xs[lo] + (xs[hi] - xs[lo]) * (k - lo)
+
+
+def summarize_rows(rows: list[dict]) -> dict:
+    ratios = [r["ratio"] for r in rows if r.get("ratio") is not None]
+    seps = [r["min_sep_ratio"] for r in rows if r.get("min_sep_ratio") is not None]
+    strategies = sorted({str(r.get("strategy")) for r in rows})
+    out = {
+        "runs": len(rows),
+        "ok": sum(1 for r in rows if r["ok"]),
+        "converged": sum(1 for r in rows if r["converged"]),
+        "deadlocks": sum(1 for r in rows if r["deadlock"]),
+        "timeouts": sum(1 for r in rows if r["status"] == "timeout"),
+        "errors": sum(1 for r in rows if r["status"] == "error"),
+        "runs_below_safety_distance": sum(1 for r in rows if (r.get("violation_steps") or 0) > 0),
+        "steps_below_safety_distance": sum(r.get("violation_steps") or 0 for r in rows),
+        "runs_with_bound_violations": sum(1 for r in rows if (r.get("bound_violations") or 0) > 0),
+        "runs_faster_than_bound": sum(1 for x in ratios if x < 1.0),
+        "ratio_median": _quantile(ratios, 0.5),
+        "ratio_p90": _quantile(ratios, 0.9),
+        "ratio_max": max(ratios) if ratios else None,
+        "ratio_min": min(ratios) if ratios else None,
+        "min_separation_m": min((r["min_sep_m"] for r in rows if r.get("min_sep_m") is not None), default=None),
+        "min_separation_over_safety_min": min(seps) if seps else None,
+    }
+    if len(strategies) > 1:
+        out["by_strategy"] = {k: summarize_rows([r for r in rows if str(r.get("strategy")) == k]) for k in strategies}
+    return out
+
+
+def write_csv(path: Path, rows: Iterable[dict]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(_formatted(r) for r in rows)
+
+
+def _formatted(r: dict) -> dict:
+    return {k: ("" if r.get(k) is None else (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r[k])) for k in COLUMNS}
+
+
+_INT_COLS = {"case", "seed", "n", "n_cap", "slowest_id", "violation_steps", "bound_violations", "ca_loops"}
+_BOOL_COLS = {"ok", "converged", "deadlock"}
+_STR_COLS = {"strategy", "status", "error"}
+
+
+def read_csv(path: Path) -> list[dict]:
+    """Rows of a ``runs.csv`` (or an interrupted campaign's ``runs.partial.csv``), typed as flown."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = []
+    for r in rows:
+        t: dict[str, Any] = {}
+        for k, v in r.items():
+            if k in _STR_COLS:
+                t[k] = v
+            elif k in _BOOL_COLS:
+                t[k] = v == "True"
+            elif v == "":
+                t[k] = None
+            elif k in _INT_COLS:
+                t[k] = int(v)
+            else:
+                t[k] = float(v)
+        out.append(t)
+    return sorted(out, key=lambda r: r["case"])
+
+
+def report(csv_path: str, out: Path, no_plots: bool = False) -> int:
+    """Summary and plots of runs already flown (``orbit campaign --report runs.csv``)."""
+    path = Path(csv_path)
+    if not path.is_file():
+        raise ConfigError("--report", f"no such file {csv_path!r}", "give a campaign's runs.csv or runs.partial.csv")
+    try:
+        rows = read_csv(path)
+    except (ValueError, KeyError) as exc:
+        raise ConfigError("--report", f"not a campaign table: {exc}", "give a campaign's runs.csv") from None
+    from companion.argcheck import out_dir
+    out = out_dir(out, "--out")
+    summary = summarize_rows(rows)
+    summary.update(source=str(path), throughput_swarms_per_min=None, wall_s=None,
+                   cpu_s_per_swarm=sum(r["wall_s"] or 0.0 for r in rows) / max(1, len(rows)))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if not no_plots:
+        plot(out, rows, [])
+    _print(summary, out)
+    return 0 if summary["ok"] == summary["runs"] else 1
+
+
+def plot(out: Path, rows: list[dict], nmax: list[dict]) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    strategies = sorted({r["strategy"] for r in rows if r.get("strategy")}, key=str)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for s in strategies:
+        xs = [r["ratio"] for r in rows if r.get("ratio") is not None and r["strategy"] == s]
+        if xs:
+            ax.hist(xs, bins=60, alpha=0.6, label=f"{s}: median {_quantile(xs, 0.5):.2f}, "
+                                                  f"p90 {_quantile(xs, 0.9):.2f}, max {max(xs):.2f}")
+    ax.axvline(1.0, color="k", ls="--", lw=1)
+    ax.set_xlabel("time all on circle / Dubins bound")
+    ax.set_ylabel("swarms")
+    ax.set_title(f"{len(rows)} swarms: time to join against the bound")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "ratio_hist.png", dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    sep = [r["min_sep_m"] for r in rows if r.get("min_sep_m") is not None and math.isfinite(r["min_sep_m"])]
+    rat = [r["min_sep_ratio"] for r in rows if r.get("min_sep_ratio") is not None and math.isfinite(r["min_sep_ratio"])]
+    if sep:
+        axes[0].hist(sep, bins=[10 ** (k / 20) for k in range(0, 81)], color="tab:blue")
+        axes[0].set_xscale("log")
+    axes[0].set_xlabel("minimum pairwise distance over the run (m)")
+    axes[0].set_ylabel("swarms")
+    if rat:
+        axes[1].hist(rat, bins=[10 ** (k / 20) for k in range(-10, 61)], color="tab:green")
+        axes[1].set_xscale("log")
+    axes[1].axvline(1.0, color="r", ls="--", label="safety distance")
+    axes[1].set_xlabel("minimum distance / safety distance")
+    axes[1].legend()
+    for a in axes:
+        a.grid(alpha=0.3, which="both")
+    fig.suptitle("minimum separation per swarm")
+    fig.tight_layout()
+    fig.savefig(out / "min_separation.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    cs = [1.2 + 0.05 * k for k in range(57)]
+    p0 = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
+    caps = [capacity(LawParams.from_dicts(p0, {"radius_m": 1000.0}, {"clearance_c": c})) for c in cs]
+    ax.plot(cs, caps, color="0.5", label="capacity 2 pi R_o / (c l_a + s) (paper numbers)")
+    if nmax:
+        ax.plot([d["c"] for d in nmax], [d["n_max"] for d in nmax], "o-", color="tab:red",
+                label="N_max flown (ring of starts, tools/nmax.py)")
+    # what the campaign flew: its largest N per c (all of them converged or not, marked)
+    flown = [(float(r["clearance_c"]), int(r["n"]), bool(r.get("converged"))) for r in rows
+             if r.get("clearance_c") not in (None, "") and r.get("n") not in (None, "")]
+    if flown:
+        ax.plot([c for c, _, ok in flown if ok], [n for _, n, ok in flown if ok], ".", ms=2, alpha=0.25,
+                color="tab:blue", label="campaign swarms that converged (N, c)")
+        bad = [(c, n) for c, n, ok in flown if not ok]
+        if bad:
+            ax.plot([c for c, _ in bad], [n for _, n in bad], "x", color="k", label="campaign swarms that did not")
+    ax.set_xlabel("clearance c")
+    ax.set_ylabel("UAVs")
+    ax.set_title("N_max against c" + ("" if nmax else " (flown N_max: orbit campaign --nmax-c 1.5,2,3)"))
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "nmax_vs_c.png", dpi=110)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def _print(s: dict, out: Path) -> None:
+    from rich.console import Console
+
+    def f(x, fmt="{:.3f}"):
+        return "-" if x is None else fmt.format(x)
+
+    c = Console()
+    if s.get("stopped_at_time_limit"):
+        c.print(f"[yellow]time limit {s['time_limit_s']:g} s: {s['runs']} of {s['cases_planned']} swarms flown[/]")
+    head = (f"{s['runs']} swarms in {s['wall_s']:.1f} s ({s['throughput_swarms_per_min']:.0f} swarms/min)"
+            if s.get("wall_s") is not None else f"{s['runs']} swarms (from {s.get('source')})")
+    c.print(f"{head}: {s['ok']} ok, {s['converged']} converged, {s['deadlocks']} deadlocks, {s['timeouts']} timeouts, "
+            f"{s['errors']} errors")
+    c.print(f"separation: {s['runs_below_safety_distance']} runs below the safety distance "
+            f"(smallest distance / safety distance {f(s['min_separation_over_safety_min'])}); "
+            f"command-bound violations in {s['runs_with_bound_violations']} runs")
+    c.print(f"time all on circle / bound: median {f(s['ratio_median'])}, p90 {f(s['ratio_p90'])}, "
+            f"max {f(s['ratio_max'])}, min {f(s['ratio_min'])} ({s['runs_faster_than_bound']} below 1)")
+    for d in s.get("nmax") or []:
+        c.print(f"N_max (ring of starts, paper airframe) at c = {d['c']:g}: {d['n_max']} (capacity {d['n_cap']})")
+    c.print(("[green]all runs ok[/]" if s["ok"] == s["runs"] else "[red]NOT all runs ok[/]") + f"   outputs: {out}/")
