@@ -57,6 +57,8 @@ from .px4_setpoints import CourseReference, mavsdk_uri, path_setpoint
 from .setpoints import bank_for_course_rate
 
 SETPOINT_LOG_PERIOD_S = 5.0
+#: Offboard.start() attempts when MAVSDK itself reports NO_SETPOINT_SET (see request_guided)
+START_ATTEMPTS = 3
 #: LOCAL_POSITION_NED older than this (wall s) is not used for a setpoint
 NED_MAX_AGE_S = 0.3
 #: setpoints streamed before OFFBOARD may be requested (PX4 wants a stream before the switch)
@@ -102,6 +104,8 @@ class PX4Autopilot(Px4MavsdkSide):
         self._quiet = False
         self._last_cmd_wall: float | None = None
         self._streaming_offboard = False
+        self._stop_pending_wall: float | None = None
+        self._last_setpoint: tuple | None = None    # stop_commanding at: watching MAVSDK's stream end
         self.course_ref = CourseReference()
         self.lookahead_m = LOOKAHEAD_LOITER_RADII * 80.0
         self._sp_logged_t = -math.inf
@@ -264,8 +268,9 @@ class PX4Autopilot(Px4MavsdkSide):
                      vel=[round(x, 2) for x in vel], acc=[round(x, 3) for x in acc], rel_alt_m=state.rel_alt_m,
                      ap_mode=state.mode)
         yaw = math.degrees(math.atan2(vel[1], vel[0]))
-        fut = self._loop.submit(self._offboard.set_position_velocity_acceleration_ned(
-            PositionNedYaw(*pos, yaw), VelocityNedYaw(*vel, yaw), AccelerationNed(*acc)))
+        sp = (PositionNedYaw(*pos, yaw), VelocityNedYaw(*vel, yaw), AccelerationNed(*acc))
+        self._last_setpoint = sp
+        fut = self._loop.submit(self._offboard.set_position_velocity_acceleration_ned(*sp))
         fut.add_done_callback(self._sent)
         with self._lock:
             self._last_cmd_wall = self.clock()
@@ -294,12 +299,32 @@ class PX4Autopilot(Px4MavsdkSide):
         return bank_for_course_rate(state.ground_speed_mps, omega_radps)
 
     def request_guided(self, on_result: Callable[[bool, str], None] | None = None) -> bool:
-        """MAVSDK ``Offboard.start()``: sends the current setpoint and switches to OFFBOARD."""
-        try:
-            self._loop.call(self._offboard.start(), 10.0)
-            ok, why = True, "Offboard.start(): accepted"
-        except Exception as exc:  # noqa: BLE001 - refused: reported, never retried by the caller
-            ok, why = False, f"Offboard.start(): {exc}"
+        """MAVSDK ``Offboard.start()``: sends the current setpoint and switches to OFFBOARD.
+
+        Until the vehicle is in OFFBOARD, MAVSDK ends its re-sending at each of PX4's heartbeats and the
+        next setpoint restarts it, so a ``start()`` that falls between the two is refused with
+        NO_SETPOINT_SET although setpoints flow (seen on a loaded machine): the last setpoint is set
+        again just before ``start()``, and that local refusal (not PX4's) is retried up to
+        :data:`START_ATTEMPTS` times. ``on_result(ok, why)`` says how it ended."""
+        sp = self._last_setpoint
+
+        async def _start():
+            if sp is not None:
+                await self._offboard.set_position_velocity_acceleration_ned(*sp)
+            await self._offboard.start()
+
+        ok, why = False, "Offboard.start(): not attempted"
+        for attempt in range(1, START_ATTEMPTS + 1):
+            try:
+                self._loop.call(_start(), 10.0)
+                ok, why = True, "Offboard.start(): accepted"
+                break
+            except Exception as exc:  # noqa: BLE001 - refused: reported, never retried by the caller
+                if "NO_SETPOINT_SET" in str(exc) and sp is not None and attempt < START_ATTEMPTS:
+                    self.log("engage_retry", f"Offboard.start(): {exc} (attempt {attempt}): setpoint set again")
+                    continue
+                ok, why = False, f"Offboard.start(): {exc}"
+                break
         if on_result is not None:
             on_result(ok, why)
         return ok
@@ -313,10 +338,12 @@ class PX4Autopilot(Px4MavsdkSide):
         heartbeat), which PX4 does ``COM_OF_LOSS_T`` after the last setpoint reached it."""
         self._quiet = True
         self.course_ref.reset()
+        self._stop_pending_wall = self.clock()
         self.log("stop_commanding", reason)
 
     def resume_commanding(self) -> None:
         self._quiet = False
+        self._stop_pending_wall = None
 
     @property
     def quiet(self) -> bool:

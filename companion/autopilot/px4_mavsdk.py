@@ -214,6 +214,15 @@ class Px4MavsdkSide:
     async def _watchdog(self) -> None:
         while True:
             await asyncio.sleep(0.1)
+            if self._stop_pending_wall is not None and self._quiet:
+                try:
+                    active = await self._offboard.is_active()
+                except Exception:  # noqa: BLE001
+                    active = True
+                if not active:
+                    self.log("stream_stopped", f"MAVSDK's setpoint stream ended "
+                                               f"{self.clock() - self._stop_pending_wall:.2f} s after stop_commanding")
+                    self._stop_pending_wall = None
             with self._lock:
                 live = self._streaming_offboard and self._custom_mode is not None and is_offboard(self._custom_mode)
                 last = self._last_cmd_wall
