@@ -315,6 +315,59 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
 
 
 @needs_px4
+def test_preflight_reads_px4_parameters_and_recommends_com_obl_rc_act(aircraft):
+    """orbit preflight on the real PX4: its own parameter names (FW_R_LIM, FW_AIRSPD_*, MAV_SYS_ID,
+    COM_OF_LOSS_T, COM_OBL_RC_ACT, read bytewise for integers) and the offboard-loss recommendation."""
+    inst, gcs, work = aircraft
+    tr = gcs.snapshot()
+    cfg = _swarm_file(work, inst.sysid, inst.companion_uri, tr.lat_deg, tr.lon_deg)
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "preflight", "--swarm", str(cfg), "--timeout-s", "20",
+                        "--listen-s", "1"],
+                       capture_output=True, text=True, timeout=120)
+    out = r.stdout
+    print(out)
+    assert "PX4 fixed wing" in out and "FW_R_LIM" in out and "FW_AIRSPD_MIN..MAX" in out
+    assert "FW_AIRSPD_TRIM" in out and "COM_OF_LOSS_T" in out
+    assert f"MAV_SYS_ID {inst.sysid} = vehicle.id" in out            # an INT32 parameter decoded bytewise
+    # the SITL's COM_OBL_RC_ACT is 0 (Position mode): a FAIL that names the recommended value and why
+    assert "COM_OBL_RC_ACT 0 (Position mode)" in out and "recommended 5 (Hold)" in out
+    assert "set COM_OBL_RC_ACT 5" in out
+    assert r.returncode == 1, r.stderr
+
+
+@needs_px4
+def test_orbit_sitl_px4_takes_one_aircraft_off_and_prints_its_companion_uri(tmp_path):
+    sc = yaml.safe_load((Path(__file__).resolve().parent.parent / "sitl/px4/scenarios/px4_3uav.yaml").read_text())
+    sc["uavs"] = sc["uavs"][:1]
+    f = tmp_path / "one.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "sitl", str(f), "--autopilot", "px4", "--px4", PX4,
+                        "--speedup", str(SPEED), "--duration-s", "3", "--out-dir", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=400)
+    print(r.stdout, r.stderr[-2000:])
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "udpin:127.0.0.1:14540" in r.stdout          # instance 0, sysid 1: orbit companion --autopilot
+    assert "AUTO.LOITER" in r.stdout and "stopped at t=" in r.stdout
+    rows = (tmp_path / "out" / "truth.csv").read_text().splitlines()
+    assert len(rows) > 2
+
+
+def test_autopilot_type_is_validated_in_one_line(tmp_path):
+    from companion.process import main
+    cfg = _swarm_file(tmp_path, 1, "udpin:127.0.0.1:14541", 47.0, 8.0)
+    d = yaml.safe_load(cfg.read_text())
+    d["vehicles"][0]["autopilot_type"] = "inav"
+    cfg.write_text(yaml.safe_dump(d))
+    import io
+    from contextlib import redirect_stderr
+    err = io.StringIO()
+    with redirect_stderr(err):
+        assert main(["--config", str(cfg), "--id", "1"]) == 2
+    line = err.getvalue().strip()
+    assert len(line.splitlines()) == 1 and "vehicles[0].autopilot_type" in line and "ardupilot" in line
+
+
+@needs_px4
 def test_three_aircraft_swarm(tmp_path):
     from sitl.px4.demo import main
     out = tmp_path / "swarm"

@@ -143,6 +143,9 @@ class PX4Autopilot(Px4MavsdkSide):
             return []
         info = self.info
         self.phase = "ready"
+        with self._lock:
+            if self._hb_wall is None:
+                self._hb_wall = self.clock()    # connect saw its heartbeat: silence is counted from now
         self.log("ready", f"{info.firmware}: {info.fallback}",
                  roll_limit_deg=round(math.degrees(info.roll_limit_rad), 1), airspeed_trim_mps=info.airspeed_trim_mps,
                  speed_commandable=info.speed_commandable, lateral_accel_mirrored=self.mirrored, params=info.params)

@@ -17,16 +17,17 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from .envelope import envelope
 from ..params import ConfigError
+from .envelope import envelope
+from .preflight_px4 import PX4_PARAMS, check_px4, px4_param_value
 
 PASS, WARN, FAIL = "PASS", "WARN", "FAIL"
 #: less wind margin than this (m/s) is a warning: a gust or a wind estimate error breaks the envelope
 ENVELOPE_MIN_MARGIN_MPS = 1.0
 G = 9.80665
 
-#: the system-id parameter: MAV_SYSID from ArduPilot 4.7 on, SYSID_THISMAV before; either answers
-SYSID_PARAMS = ("MAV_SYSID", "SYSID_THISMAV")
+#: the system-id parameter: MAV_SYSID from ArduPilot 4.7 on, SYSID_THISMAV before, MAV_SYS_ID on PX4
+SYSID_PARAMS = ("MAV_SYSID", "SYSID_THISMAV", "MAV_SYS_ID")
 PARAMS = ("ROLL_LIMIT_DEG", "AIRSPEED_MIN", "AIRSPEED_MAX", "AIRSPEED_CRUISE", "WP_LOITER_RAD",
           "THR_FAILSAFE", "FS_SHORT_ACTN", "FS_LONG_ACTN", "FS_SHORT_TIMEOUT", "FS_LONG_TIMEOUT", "FS_GCS_ENABL",
           "FENCE_ENABLE", "FENCE_TYPE", "FENCE_ACTION", "FENCE_RADIUS", "FENCE_ALT_MAX")
@@ -57,6 +58,11 @@ class Readout:
     boot_ms: list[tuple[float, int]] = field(default_factory=list)   # (wall s, time_boot_ms)
     signed_frames: int = 0
     frames: int = 0
+
+    @property
+    def px4(self) -> bool:
+        """The autopilot is PX4 (its parameters, failsafes and modes differ: :mod:`.preflight_px4`)."""
+        return self.heartbeat is not None and self.heartbeat.autopilot == 12   # MAV_AUTOPILOT_PX4
 
 
 def sysid_param(params: dict[str, float]) -> tuple[str, float] | None:
@@ -89,7 +95,8 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
                                mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
                                mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
                     link.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id)
-                wanted = PARAMS if sysid_param(r.params) is not None else PARAMS + SYSID_PARAMS
+                params = PX4_PARAMS if r.px4 else PARAMS
+                wanted = params if sysid_param(r.params) is not None else params + SYSID_PARAMS
                 for name in wanted:
                     if name not in r.params and now - asked.get(name, -9.0) > 1.0:
                         link.param_request_read(name)
@@ -118,8 +125,9 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
                         r.found_sysid = target
                 elif t == "PARAM_VALUE":
                     name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else m.param_id.decode().rstrip("\x00")
-                    if math.isfinite(m.param_value):
-                        r.params[name] = float(m.param_value)
+                    value = px4_param_value(m) if r.px4 else m.param_value
+                    if math.isfinite(value):
+                        r.params[name] = float(value)
                 elif t == "GPS_RAW_INT":
                     r.gps = m
                 elif t == "SYS_STATUS":
@@ -132,7 +140,7 @@ def read_autopilot(uri: str, vehicle_id: int, timeout_s: float = 8.0) -> Readout
                 elif t == "GLOBAL_POSITION_INT":
                     r.position = m
                     r.boot_ms.append((time.monotonic(), int(m.time_boot_ms)))
-            done = (r.heartbeat is not None and all(n in r.params for n in PARAMS)
+            done = (r.heartbeat is not None and all(n in r.params for n in (PX4_PARAMS if r.px4 else PARAMS))
                     and sysid_param(r.params) is not None and r.gps and r.sys_status
                     and r.home and r.position and len(r.boot_ms) >= 2 and r.boot_ms[-1][0] - r.boot_ms[0][0] > 1.5)
             if done:
@@ -157,7 +165,12 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
         return items
     if r.found_sysid != cfg.vehicle_id:
         add("SYSID_UNIQUE", FAIL, f"the autopilot on this link is sysid {r.found_sysid}, not vehicle.id {cfg.vehicle_id}",
-            f"set MAV_SYSID (SYSID_THISMAV before 4.7) {cfg.vehicle_id} on it (and reboot), or fix the config's id")
+            f"set MAV_SYSID (SYSID_THISMAV before 4.7, MAV_SYS_ID on PX4) {cfg.vehicle_id} on it (and reboot), or "
+            "fix the config's id")
+    if r.px4:
+        items.extend(check_px4(cfg, r, Item))
+        common_items(cfg, r, wind_mps, r.params.get("FW_R_LIM"), add)
+        return items
     if hb.type != mavlink.MAV_TYPE_FIXED_WING or hb.autopilot != mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
         add("AUTOPILOT_TYPE", FAIL, f"MAV_TYPE {hb.type}, autopilot {hb.autopilot}: not an ArduPilot fixed wing",
             "fly ArduPlane on a fixed-wing airframe")
@@ -239,6 +252,13 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
             f"mission altitude {alt:g} m, FENCE_ALT_MAX {p['FENCE_ALT_MAX']:g} m"
             + (" (below 30 m: check terrain)" if alt < 30.0 else ""),
             "" if ok else "keep the mission altitude at least 10 m under FENCE_ALT_MAX")
+    common_items(cfg, r, wind_mps, p.get("ROLL_LIMIT_DEG"), add)
+    return items
+
+
+def common_items(cfg, r: Readout, wind_mps: float, roll_limit_deg: float | None, add) -> None:
+    """The items every autopilot shares: GPS, battery, clock, signing, and the wind envelope for its
+    roll limit (ROLL_LIMIT_DEG / FW_R_LIM)."""
     g = r.gps
     if g is None:
         add("GPS", FAIL, "no GPS_RAW_INT", "check the GPS")
@@ -276,8 +296,8 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
         add("SIGNING", PASS if r.signed_frames == r.frames else WARN,
             f"{r.signed_frames}/{r.frames} autopilot frames signed",
             "" if r.signed_frames == r.frames else "provision MAVLink 2 signing (SETUP_SIGNING) on the autopilot")
-    if "ROLL_LIMIT_DEG" in p:
-        e = envelope(cfg.params, wind_mps, p["ROLL_LIMIT_DEG"])
+    if roll_limit_deg is not None:
+        e = envelope(cfg.params, wind_mps, roll_limit_deg)
         margin = e["max_wind_mps"] - wind_mps
         status = FAIL if not e["go"] else (WARN if margin < ENVELOPE_MIN_MARGIN_MPS else PASS)
         add("ENVELOPE", status,
@@ -285,7 +305,6 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
             f"(margin {margin:.1f} m/s)",
             "" if status == PASS else "see 'orbit envelope'; raise coordination.design_wind_mps (or lower "
             "coordination.nominal_turn_fraction) or do not fly")
-    return items
 
 
 def check_swarm(readouts: list[Readout], configs: list) -> list[Item]:

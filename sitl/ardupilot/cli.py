@@ -1,9 +1,10 @@
-"""``orbit sitl SCENARIO [--autopilot imitation|arduplane] [--arduplane PATH] [--fdm jsbsim|plane] ...``
+"""``orbit sitl SCENARIO [--autopilot imitation|arduplane|px4] [--arduplane PATH] [--px4 PATH] [--fdm jsbsim|plane] ...``
 
 The ``sitl`` subcommand: ``--autopilot imitation`` (default) is :mod:`sitl.jsbsim.cli` unchanged;
 ``--autopilot arduplane`` flies one real ArduPlane SITL per scenario UAV (:mod:`sitl.ardupilot.swarm`),
 takes them off to a loiter at the mission altitude, prints each one's companion and GCS endpoints,
-and runs until Ctrl-C, SIGTERM or ``--duration-s``.
+and runs until Ctrl-C, SIGTERM or ``--duration-s``; ``--autopilot px4`` does the same with one real
+PX4 SIH SITL per UAV (:mod:`sitl.px4.cli`).
 """
 from __future__ import annotations
 
@@ -19,8 +20,11 @@ from sitl.jsbsim import cli as imitation
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     imitation.add_arguments(parser)
-    parser.add_argument("--autopilot", choices=("imitation", "arduplane"), default="imitation",
-                        help="imitation: JSBSim with Python stand-in loops (default); arduplane: real ArduPlane SITL")
+    parser.add_argument("--autopilot", choices=("imitation", "arduplane", "px4"), default="imitation",
+                        help="imitation: JSBSim with Python stand-in loops (default); arduplane: real ArduPlane SITL; "
+                             "px4: real PX4 SIH SITL (--speedup = PX4_SIM_SPEED_FACTOR)")
+    parser.add_argument("--px4", default=None, metavar="PATH",
+                        help="the px4-sitl launcher (default $ORBIT_PX4); with --autopilot px4")
     parser.add_argument("--arduplane", default=None, metavar="PATH",
                         help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE); with --autopilot arduplane")
     parser.add_argument("--fdm", choices=("jsbsim", "plane"), default="jsbsim",
@@ -29,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "autopilot", "imitation") == "px4":
+        from sitl.px4.cli import run as run_px4
+        return run_px4(args)
     if getattr(args, "autopilot", "imitation") != "arduplane":
         return imitation.run(args)
     from companion.params import ConfigError
