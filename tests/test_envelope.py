@@ -54,3 +54,20 @@ def test_that_the_nominal_turn_fraction_sizes_the_loiters_and_leaves_wind_margin
     e = envelope(p, 0.0, 45.0)
     assert e["max_wind_loiter_mps"] == pytest.approx(2.5)    # 0.1 * 125 - 10: the reserve, as wind margin
     assert e["max_wind_mps"] == pytest.approx(2.0)          # now the speed bounds (12 - 10) limit, not the loiter
+
+
+def test_the_cli_names_px4s_roll_limit_and_its_fixed_offboard_airspeed(tmp_path):
+    from companion.scenario import load_scenario
+    sc = load_scenario().raw
+    sc["coordination"] = {"clearance_c": 2.0, "design_wind_mps": 2.0, "nominal_turn_fraction": 1.0}
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    cmd = [sys.executable, "-m", "companion.cli", "envelope", str(f), "--wind-mps", "1.5"]
+    ap = subprocess.run(cmd, capture_output=True, text=True)
+    px4 = subprocess.run(cmd + ["--autopilot", "px4"], capture_output=True, text=True)
+    assert "ROLL_LIMIT_DEG" in ap.stdout and "roll limit (ROLL_LIMIT_DEG) 45 deg" in ap.stdout
+    assert "roll limit (FW_R_LIM) 50 deg" in px4.stdout and "FW_AIRSPD_TRIM" in px4.stdout
+    assert "FW_AIRSPD_TRIM" not in ap.stdout
+    # the same roll limit gives the same figures whichever autopilot names it
+    same = subprocess.run(cmd + ["--autopilot", "px4", "--roll-limit-deg", "45"], capture_output=True, text=True)
+    assert same.stdout.split("maximum wind:")[1].split("(")[0] == ap.stdout.split("maximum wind:")[1].split("(")[0]

@@ -287,6 +287,13 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
         p.send_signal(signal.SIGTERM)
         p.wait(15)
     assert p.returncode == 0
+    # orbit analyze reads a PX4 flight: no autopilot.tlog (MAVSDK), the offboard figures instead
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "analyze", str(d), "--out", str(work / "an"),
+                        "--no-plots", "--quiet"], capture_output=True, text=True, timeout=120)
+    rep = json.loads((work / "an" / "analysis.json").read_text())["uavs"][str(inst.sysid)]
+    assert rep["setpoint_lag"] is None and rep["autopilot"]["autopilot"] == "px4"
+    assert rep["autopilot"]["setpoints_sent"] > 100 and rep["autopilot"]["com_of_loss_t_s"] == pytest.approx(0.5 * SPEED)
+    assert "PX4 offboard:" in r.stdout and "COM_OBL_RC_ACT" in r.stdout
 
 
 @needs_px4

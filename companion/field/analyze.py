@@ -25,6 +25,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from ..params import ConfigError
+from .autopilot_report import autopilot_flags, autopilot_line, autopilot_report
 from .replay import bad_record, params_from_log, read_jsonl
 from ..types import Mode
 
@@ -343,8 +344,9 @@ def run(args) -> int:
         sat = saturation(c)
         rep = {"timeline": timeline(c), "peers": peers_report(c, by_id, same), "setpoint_lag": setpoint_lag(c),
                "saturation": sat, "refused": [{"t": r.get("t"), "event": r["event"], "reason": r.get("reason")}
-                                              for r in refused]}
+                                              for r in refused], "autopilot": autopilot_report(c.decisions)}
         report["uavs"][str(c.uav_id)] = rep
+        flags += autopilot_flags(c.uav_id, rep["autopilot"])
         if refused:
             flags.append(f"UAV {c.uav_id}: {len(refused)} refused command(s), first: {refused[0].get('reason')}")
         if rep["peers"]["dropped"]:
@@ -369,7 +371,8 @@ def run(args) -> int:
         late = rep["peers"]["late_deliveries"]
         print(f"UAV {uid}: setpoint-to-bank lag {lag['lag_s'] if lag else '-'} s, "
               f"bank error rms {lag['bank_error_rms_deg'] if lag else '-'} deg; peers in view: {view_s}"
-              + (f"; {late} late peer deliveries (host behind the sim clock, not flagged)" if late else ""))
+              + (f"; {late} late peer deliveries (host behind the sim clock, not flagged)" if late else "")
+              + autopilot_line(rep["autopilot"]))
     if flags:
         print("FLAGS:\n  " + "\n  ".join(flags))
         print("Next: read the flagged UAVs' decisions.jsonl around those times; replay with 'orbit replay'.")

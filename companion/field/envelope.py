@@ -1,7 +1,10 @@
 """Go/no-go: is the mission flyable for these airframe bounds in this wind?
 
-``orbit envelope CONFIG [--wind-mps W] [--roll-limit-deg B]``; CONFIG is a scenario or a vehicle
-config. Every figure is a closed form, so a test director can check it by hand:
+``orbit envelope CONFIG [--wind-mps W] [--roll-limit-deg B] [--autopilot arduplane|px4]``; CONFIG
+is a scenario or a vehicle config. The roll limit is the autopilot's ROLL_LIMIT_DEG (ArduPlane,
+default 45) or FW_R_LIM (PX4, default 50). On PX4, fixed-wing OFFBOARD flies FW_AIRSPD_TRIM: the
+law's speed commands are not flown, so the speed-bounds limit below is what the law asks for, not
+what the aircraft does (the output says so). Every figure is a closed form, so a test director can check it by hand:
 
 - the law's loiters are ground circles of radius ``R_l`` flown at turn rate ``V_g / R_l`` (see
   the law): downwind ``V_g = v_c + W``, which must stay within ``omega_max`` — the wind the loiters
@@ -24,6 +27,8 @@ from pathlib import Path
 from ..params import ConfigError, LawParams
 
 G = 9.80665
+#: autopilot -> (roll-limit parameter, its default in degrees)
+ROLL_LIMIT = {"arduplane": ("ROLL_LIMIT_DEG", 45.0), "px4": ("FW_R_LIM", 50.0)}
 
 
 def envelope(params: LawParams, wind_mps: float, roll_limit_deg: float = 45.0) -> dict:
@@ -78,8 +83,11 @@ def add_arguments(p) -> None:
     p.add_argument("config", help="scenario or vehicle config YAML")
     from ..argcheck import real
     p.add_argument("--wind-mps", type=real(0, 60, example="5"), default=0.0, help="steady wind speed, m/s (default 0)")
-    p.add_argument("--roll-limit-deg", type=real(0, 90, lo_open=True, hi_open=True, example="45"), default=45.0,
-                   help="the autopilot's ROLL_LIMIT_DEG (default 45, ArduPlane's default)")
+    p.add_argument("--roll-limit-deg", type=real(0, 90, lo_open=True, hi_open=True, example="45"), default=None,
+                   help="the autopilot's roll limit: ROLL_LIMIT_DEG on ArduPlane (default 45), FW_R_LIM on PX4 "
+                        "(default 50)")
+    p.add_argument("--autopilot", choices=tuple(ROLL_LIMIT), default="arduplane",
+                   help="whose parameters the figures are named after (default arduplane)")
 
 
 def run(args) -> int:
@@ -88,12 +96,14 @@ def run(args) -> int:
 
     if not math.isfinite(args.wind_mps) or args.wind_mps < 0:
         raise ConfigError("--wind-mps", f"must be >= 0, got {args.wind_mps:g}", "give the wind speed in m/s")
-    if not 0 < args.roll_limit_deg < 90:
-        raise ConfigError("--roll-limit-deg", f"must be in (0, 90), got {args.roll_limit_deg:g}",
-                          "give ROLL_LIMIT_DEG in degrees")
+    ap = getattr(args, "autopilot", "arduplane")
+    roll_name, roll_default = ROLL_LIMIT[ap]
+    roll = roll_default if args.roll_limit_deg is None else args.roll_limit_deg
+    if not 0 < roll < 90:
+        raise ConfigError("--roll-limit-deg", f"must be in (0, 90), got {roll:g}", f"give {roll_name} in degrees")
     params = _load_params(args.config)
-    e = envelope(params, args.wind_mps, args.roll_limit_deg)
-    t = Table(title=f"envelope: wind {e['wind_mps']:g} m/s, roll limit {e['roll_limit_deg']:g} deg, "
+    e = envelope(params, args.wind_mps, roll)
+    t = Table(title=f"envelope: wind {e['wind_mps']:g} m/s, roll limit ({roll_name}) {e['roll_limit_deg']:g} deg, "
                     f"R_l {e['r_l_m']:.0f} m, R_o {e['r_o_m']:.0f} m", title_justify="left")
     for col in ("check", "value", "needs", "result"):
         t.add_column(col)
@@ -102,8 +112,11 @@ def run(args) -> int:
     c = Console(soft_wrap=True)   # long lines stay one line when piped
     c.print(t)
     c.print(f"maximum wind: {e['max_wind_mps']:.2f} m/s  (loiter sizing {e['max_wind_loiter_mps']:.2f}, "
-            f"speed bounds {e['max_wind_speed_mps']:.2f}, roll limit {e['max_wind_bank_mps']:.2f}, "
+            f"speed bounds {e['max_wind_speed_mps']:.2f}, {roll_name} {e['max_wind_bank_mps']:.2f}, "
             f"progress upwind {params.airframe.v_min_mps:.2f})")
+    if ap == "px4":
+        c.print("[yellow]PX4[/]: fixed-wing OFFBOARD flies FW_AIRSPD_TRIM; the law's speed commands are not flown, so "
+                "the speed-bounds figure is the law's demand, not the aircraft's (set FW_AIRSPD_TRIM = v_c)")
     if e["go"]:
         c.print("[green]GO[/]: the mission is flyable in this wind")
         return 0
