@@ -81,6 +81,7 @@ class Companion(TickMixin):
         self.eng = Engagement(request_once=engage, wait_climb_out=self.ap.kind == "px4")
         self.last_tel_wall: float | None = None
         self.last_step_wall: float | None = None
+        self.blocked_s = 0.0
         self.link_lost_logged = False
         self.rejoin: str | None = None          # the HOLD ended: re-join through a fresh law
         self.refused_said: str | None = None    # the last "not engaging" reason said
@@ -167,8 +168,9 @@ class Companion(TickMixin):
 
     def step(self) -> None:
         start = self.clock()
-        gap = None if self.last_step_wall is None else start - self.last_step_wall
-        self.last_step_wall = start
+        # time we chose to block in the previous step (PX4's Offboard.start) is not a stall
+        gap = None if self.last_step_wall is None else start - self.last_step_wall - self.blocked_s
+        self.last_step_wall, self.blocked_s = start, 0.0
         # we stalled (SIGSTOP, swap, a long GC): what queued meanwhile is stale, never commanded from
         stalled = gap is not None and gap > self.cfg.guidance.link_timeout_s
         items = self.ap.poll(self.clock(), stale=stalled)
@@ -285,7 +287,9 @@ class Companion(TickMixin):
                 self.logs.decision(self.t_ap, "engage_refused", None, why)
                 self.say(f"{self.ap.guided_mode} refused", SEVERITY_WARNING)
 
+        t0 = self.clock()
         self.ap.request_guided(result)
+        self.blocked_s += self.clock() - t0
 
     def engage(self, why: str) -> None:
         self.phase = Phase.ENGAGED
