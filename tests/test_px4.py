@@ -299,7 +299,10 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
 @needs_px4
 def test_killed_companion_px4_leaves_offboard(aircraft):
     inst, gcs, work = aircraft
-    cfg = work / "one.yaml"
+    d0 = yaml.safe_load((work / "one.yaml").read_text())
+    d0["vehicles"][0]["autopilot_type"] = "px4"       # forced: straight to the MAVSDK backend
+    cfg = work / "forced.yaml"
+    cfg.write_text(yaml.safe_dump(d0))
     d = work / "c2"
     p = _companion(cfg, inst, d)
     try:
@@ -319,6 +322,22 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
     time.sleep(5.0 / SPEED)
     s = gcs.snapshot()
     assert s.armed and s.rel_alt_m > 20.0 and gcs.mode() != "OFFBOARD"
+
+
+@needs_px4
+def test_a_companion_forced_to_ardupilot_refuses_a_px4(aircraft):
+    inst, gcs, work = aircraft
+    d0 = yaml.safe_load((work / "one.yaml").read_text())
+    d0["vehicles"][0]["autopilot_type"] = "ardupilot"
+    cfg = work / "ardu.yaml"
+    cfg.write_text(yaml.safe_dump(d0))
+    p = _companion(cfg, inst, work / "c3")
+    assert p.wait(60) == 1
+    dec = _decisions(work / "c3")
+    assert [e["event"] for e in dec].count("refused") == 1
+    assert any("not ArduPilot" in e.get("reason", "") for e in dec if e["event"] == "refused")
+    assert not any(e["event"] in ("engaged", "engage_requested") for e in dec)
+    assert gcs.mode() != "OFFBOARD"
 
 
 @needs_px4
