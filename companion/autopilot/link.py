@@ -144,6 +144,8 @@ class AutopilotLink:
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
         #: the locked autopilot's address (UDP: (host, port); streams: the string "stream"), None until locked
         self.locked_address: tuple | str | None = None
+        #: observe_all on UDP: the address the target autopilot's heartbeat came from
+        self.observed_address: tuple | None = None
         self.rejected: dict[str, int] = {}
         self.bad_frames = 0
         self.rx_frames = 0
@@ -200,6 +202,8 @@ class AutopilotLink:
     def _accepts(self, m, addr) -> bool:
         """The lock: only the target autopilot's frames, from the address of its first heartbeat."""
         if self.observe_all:
+            if isinstance(addr, tuple) and is_autopilot_heartbeat(m, self.target_sysid):
+                self.observed_address = addr   # where an observer's requests go (UDP: no lock to send to)
             return True
         if self.locked_address is None:
             if not is_autopilot_heartbeat(m, self.target_sysid):
@@ -261,6 +265,8 @@ class AutopilotLink:
         try:
             if self._datagrams and isinstance(self.locked_address, tuple):
                 self._conn.port.sendto(buf, self.locked_address)   # never to a spoofer that wrote to us
+            elif self._datagrams and self.observe_all and self.observed_address is not None:
+                self._conn.port.sendto(buf, self.observed_address)
             else:
                 self._conn.write(buf)
         except Exception:  # noqa: BLE001
