@@ -4,7 +4,7 @@
   ``orbit companion``) over real UDP against :class:`~sitl.scripted_autopilot.ScriptedAutopilot`;
   the forged frames come from the autopilot's own address (a forger on the link; a few from another
   address) while the genuine telemetry flows.
-- :func:`fuzz_peer_bus`: a :class:`~companion.peerbus.PeerBus` fed datagrams in-process (its
+- :func:`fuzz_peer_bus`: a :class:`~companion.peers.PeerBus` fed datagrams in-process (its
   transports only move bytes; ``poll`` parses each datagram afresh), signed or not, with a genuine
   peer publishing in between.
 - :func:`fuzz_relay`: the peer radio (real UDP) with two genuine buses and a hostile socket.
@@ -27,7 +27,7 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mav  # noqa: E402
 
-from companion.peerbus import MemoryHub, Mode, PeerBus, make_transport, orbit_payload  # noqa: E402
+from companion.peers import MemoryHub, Mode, PeerBus, make_transport, orbit_payload  # noqa: E402
 from sitl.peer_radio import PeerRadio  # noqa: E402
 from sitl.scripted_autopilot import LOITER, ScriptedAutopilot  # noqa: E402
 
@@ -133,7 +133,7 @@ def fuzz_autopilot_link(n_frames: int = 5000, seed: int = 1, rate_hz: float = 40
     comp = Companion(cfg, ap.uri, log_dir=str(log))
     errors: list[BaseException] = []
     accepted_t_ms: set[int] = set()
-    judge = comp.gate.judge
+    judge = comp.ap.gate.judge
 
     def recording_judge(t_s, x_m, y_m, wall_s):   # instrumentation only: which frames were taken
         v = judge(t_s, x_m, y_m, wall_s)
@@ -141,7 +141,7 @@ def fuzz_autopilot_link(n_frames: int = 5000, seed: int = 1, rate_hz: float = 40
             accepted_t_ms.add(int(round(t_s * 1000)))
         return v
 
-    comp.gate.judge = recording_judge
+    comp.ap.gate.judge = recording_judge
 
     def loop():
         try:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 
-from companion.link import AutopilotLink
+from companion.autopilot.link import AutopilotLink
 from companion.process import Companion, Phase
 from companion.vehicle import parse_vehicle_config
 from sitl.scripted_autopilot import ScriptedAutopilot

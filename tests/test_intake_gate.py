@@ -1,7 +1,7 @@
 """TelemetryGate and ModeFilter (companion/intake.py) on frame sequences: pure logic, times given."""
 from __future__ import annotations
 
-from companion.intake import ModeFilter, TelemetryGate
+from companion.autopilot.intake import ModeFilter, TelemetryGate
 
 RATE = 8.0          # autopilot s per wall s (a SITL at 8 x)
 

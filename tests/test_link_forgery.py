@@ -94,7 +94,7 @@ def test_that_forged_clocks_before_the_rate_is_learnt_neither_reboot_nor_poison_
     with ScriptedAutopilot() as ap:                          # its clock runs at 1 x the wall clock
         run = Running(ap, tmp_path / "log")
         assert wait_until(lambda: run.comp.positions_accepted >= 3, 10.0)
-        assert not run.comp.gate.ever_rated, "the rate was learnt before the test could forge"
+        assert not run.comp.ap.gate.ever_rated, "the rate was learnt before the test could forge"
         # Test: within the first 0.5 s, frames 30 s ahead (the rate could be anything up to 100 x yet),
         # then a short forged stream whose clock runs 20 x
         ap.inject(forged_position(ap, 30.0))
@@ -103,7 +103,7 @@ def test_that_forged_clocks_before_the_rate_is_learnt_neither_reboot_nor_poison_
             ap.inject(forged_position(ap, 2.0 + 2.0 * k))
             time.sleep(0.05)
         assert wait_until(lambda: run.comp.phase is Phase.ENGAGED and run.comp.ticks >= 10, 10.0), "never engaged"
-        rate = run.comp.gate.rate
+        rate = run.comp.ap.gate.rate
         t_ap, t_now = run.comp.t_ap, ap.t_s()
         run.stop()
     assert not run.events("clock_fault") and not run.events("telemetry_resync") and not run.events("disengaged")
@@ -140,7 +140,7 @@ def test_that_one_forged_on_ground_frame_does_not_refuse_a_guided_selection_in_f
         states = LandedStates(ap, IN_AIR)
         try:
             run = Running(ap, tmp_path / "log")
-            assert wait_until(lambda: run.comp.phase is Phase.STANDBY and run.comp.landed_state == IN_AIR, 10.0)
+            assert wait_until(lambda: run.comp.phase is Phase.STANDBY and run.comp.ap.landed_state == IN_AIR, 10.0)
             # Test: an ON_GROUND frame right after a genuine IN_AIR one; the pilot selects GUIDED meanwhile
             states.after_next(0.02)
             ap.inject(states.frame(ON_GROUND))
@@ -154,5 +154,5 @@ def test_that_one_forged_on_ground_frame_does_not_refuse_a_guided_selection_in_f
             states.stop()
     assert not run.events("engage_refused"), run.events("engage_refused")
     assert not run.events("disengaged")
-    assert run.comp.landed_state == IN_AIR
+    assert run.comp.ap.landed_state == IN_AIR
     assert run.comp.rejected.get("landed_unconfirmed", 0) >= 1

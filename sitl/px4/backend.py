@@ -1,8 +1,9 @@
-"""PX4 SITL as a backend of :class:`companion.demo.Swarm` (``orbit demo --autopilot px4``): the same
+"""PX4 SITL as a backend of :class:`sitl.swarm_harness.Swarm` (``orbit demo --autopilot px4``): the same
 monitoring API as :class:`sitl.jsbsim.server.SitlServer` and ``sitl.ardupilot.swarm.ArduPlaneSwarm``
 (``vehicles[i].uav_id``, ``vehicles[i].truth``, ``t_s``, ``error``, ``achieved_speedup``, ``build()``,
 ``start()``, ``stop()``, ``truth.csv`` in ``out_dir``), plus ``companion_module``: the companions are
-``companion.px4_companion``. ``build()`` starts one PX4 per UAV (sitl/px4/harness.py) and a thread
+``companion.process`` (``orbit companion``, which picks its PX4 backend from the heartbeat).
+``build()`` starts one PX4 per UAV (sitl/px4/harness.py) and a thread
 that takes them all off; each companion (``--engage``) asks for OFFBOARD once its own aircraft is out
 of its takeoff; ``t_s`` is 0 until every aircraft has finished its takeoff, then the first PX4's own
 time since (its GLOBAL_POSITION_INT ``time_boot_ms``: a PX4 slower than the speed factor on a loaded
@@ -42,7 +43,7 @@ class _Vehicle:
 
 
 class Px4Backend:
-    companion_module = "companion.px4_companion"
+    companion_module = "companion.process"
 
     def __init__(self, scenario, launcher: Path, out_dir, speed_factor: float, sample_s: float = 0.5):
         ids = [u.id for u in scenario.uavs]
@@ -175,7 +176,7 @@ class Px4Backend:
 
 
 def backend_factory(px4: str | None):
-    """For :class:`companion.demo.Swarm`'s ``backend``: resolves the launcher now (ConfigError)."""
+    """For :class:`sitl.swarm_harness.Swarm`'s ``backend``: resolves the launcher now (ConfigError)."""
     try:
         launcher = find_px4(px4)
     except Px4Missing as exc:
