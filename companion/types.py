@@ -20,7 +20,7 @@ class Mode(enum.IntEnum):
     ON_CIRCLE = 4
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class OwnState:
     """What the law needs of its own aircraft. ``theta_rad`` is the ground course (see README)."""
 
@@ -30,7 +30,7 @@ class OwnState:
     v_mps: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class PeerState:
     """What the law needs of a peer: exactly the content of the peer message (see companion.peerbus).
 
@@ -57,7 +57,7 @@ class PeerState:
     slot_rad: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Command:
     """The law's output for one tick."""
 
