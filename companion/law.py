@@ -144,26 +144,29 @@ class CoordinationLaw:
         """One tick: the state, ``(v, omega)`` within bounds, and what the peers must learn of us."""
         m = self.m
         x, y, th = own.x_m, own.y_m, own.theta_rad
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(t_s)):
+        isfinite = math.isfinite
+        if not (isfinite(x) and isfinite(y) and isfinite(th) and isfinite(t_s)):
             # Never raise in flight: hold the last state, command a gentle loiter.
             return self._out(self._v_c, -self._w_nom, False)
-        self._own_v = own.v_mps if (math.isfinite(own.v_mps) and own.v_mps > 0.0) else self._v_c
+        v_own = own.v_mps
+        self._own_v = v_own if (isfinite(v_own) and v_own > 0.0) else self._v_c
         self._peers = peers
         transitioned = False
         if not m.started:
             self._start(x, y, th, peers, t_s)
             transitioned = True
-        if math.isfinite(m.last_theta):
-            dth = abs(wrap_pi(th - m.last_theta))
-        else:
-            dth = 0.0
+        last_theta = m.last_theta       # the turn since the last tick (dth below) is taken only where it counts
         m.last_theta = th
         # Lead: a step of the caller's rate flies this far, so a threshold that must not be
         # overshot (the Decision Point) fires when the *next* step would cross it.
-        m.lead_m = own.v_mps * (t_s - m.last_t) if math.isfinite(m.last_t) and t_s > m.last_t else 0.0
+        last_t = m.last_t
+        m.lead_m = v_own * (t_s - last_t) if isfinite(last_t) and t_s > last_t else 0.0
         m.last_t = t_s
 
         mode = m.mode
+        if mode is Mode.ON_CIRCLE:      # the most frequent state first
+            return self._command(x, y, th, t_s, transitioned)
+        dth = abs(wrap_pi(th - last_theta)) if isfinite(last_theta) else 0.0
         if mode is Mode.INITIAL_LOITER:
             if m.exiting:
                 return self._fly_out(x, y, th, transitioned)
