@@ -39,6 +39,12 @@ from .params import LawParams
 from .types import Command, Mode, OwnState, PeerState
 
 NAN = float("nan")
+_PI = math.pi
+_HALF_PI = math.pi / 2
+# The states as module constants for the per-tick code: on Python 3.11 ``Mode.X`` (an attribute of an
+# Enum class) costs about 0.1 us, a global a fifth of that.
+_INITIAL_LOITER, _CRUISE, _COLLISION_AVOIDANCE, _FINAL_APPROACH, _ON_CIRCLE = (
+    Mode.INITIAL_LOITER, Mode.CRUISE, Mode.COLLISION_AVOIDANCE, Mode.FINAL_APPROACH, Mode.ON_CIRCLE)
 
 #: how far past the Leave Point the heading test still fires (rad); the test value grows
 #: monotonically at about omega_max while loitering, so a step never jumps over this window
@@ -89,9 +95,9 @@ def priority_key(anchor_x_m: float, anchor_y_m: float, uav_id: int, doc_tie_m: f
 def circle_angle(j: PeerState) -> float | None:
     """Where a peer counts on the circle: its polar angle once on it, its slot when committed to its
     final approach (where it will be on arrival), None otherwise."""
-    if j.mode is Mode.ON_CIRCLE:
+    if j.mode is _ON_CIRCLE:
         return math.atan2(j.y_m, j.x_m)
-    if j.mode is Mode.FINAL_APPROACH and math.isfinite(j.slot_rad):
+    if j.mode is _FINAL_APPROACH and math.isfinite(j.slot_rad):
         return j.slot_rad
     return None
 
@@ -129,6 +135,15 @@ class CoordinationLaw:
         self._rejoin_radial_m = 0.25 * params.r_l_m
         # Too near: the initial right loiter would come closer than the safety distance to the circle.
         self._clear_centre_m = params.circle.radius_m + params.r_l_m + params.safety_distance_m
+        # Constants of the per-tick commands (the on-circle one is written out, see _command).
+        self._r_o = r_o
+        self._r_l = params.r_l_m
+        self._v_min, self._v_max = a.v_min_mps, a.v_max_mps
+        self._omega_c = params.omega_circle_radps
+        self._k_phase_r_o = k.k_phase_per_s * r_o
+        self._k_radial = k.k_radial
+        self._k_heading = k.k_heading_radps
+        self._range2_m2 = params.detection_range_m ** 2
 
     # ------------------------------------------------------------------ memory
 
@@ -164,10 +179,10 @@ class CoordinationLaw:
         m.last_t = t_s
 
         mode = m.mode
-        if mode is Mode.ON_CIRCLE:      # the most frequent state first
+        if mode is _ON_CIRCLE:      # the most frequent state first
             return self._command(x, y, th, t_s, transitioned)
         dth = abs(wrap_pi(th - last_theta)) if isfinite(last_theta) else 0.0
-        if mode is Mode.INITIAL_LOITER:
+        if mode is _INITIAL_LOITER:
             if m.exiting:
                 return self._fly_out(x, y, th, transitioned)
             e = wrap_pi(math.atan2(-y, -x) - th)   # bearing to the centre minus heading
@@ -179,7 +194,7 @@ class CoordinationLaw:
                 return self._command(x, y, th, t_s, True)
             return self._out(self._v_c, self._loiter(x, y, th, self._own_v), transitioned)
 
-        if mode is Mode.COLLISION_AVOIDANCE:
+        if mode is _COLLISION_AVOIDANCE:
             m.turned += dth
             if m.turned >= TWO_PI - self.p.coordination.loop_tolerance_rad:
                 m.ca_loops += 1
@@ -188,13 +203,13 @@ class CoordinationLaw:
                 return self._command(x, y, th, t_s, True)
             return self._out(self._v_c, self._loiter(x, y, th, self._own_v), transitioned)
 
-        if mode is Mode.CRUISE:
+        if mode is _CRUISE:
             m.anchor_x, m.anchor_y = x, y
             before = m.mode
             self._decide(x, y, t_s, peers, None)
             return self._command(x, y, th, t_s, transitioned or m.mode is not before)
 
-        if mode is Mode.FINAL_APPROACH:
+        if mode is _FINAL_APPROACH:
             m.anchor_x, m.anchor_y = x, y
             if not m.fa_turning:
                 if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
@@ -209,7 +224,7 @@ class CoordinationLaw:
             else:
                 m.turned += dth
                 if m.turned >= self.p.psi_rad - self.p.coordination.loop_tolerance_rad:
-                    m.mode = Mode.ON_CIRCLE
+                    m.mode = _ON_CIRCLE
                     m.reason = "arrival point reached"
                     return self._command(x, y, th, t_s, True)
             return self._command(x, y, th, t_s, transitioned)
@@ -280,22 +295,29 @@ class CoordinationLaw:
                 return False
         return True
 
-    def _gap_ahead_m(self, x: float, y: float) -> float:
-        """Arc length to the nearest visible peer ahead on the circle (inf: none)."""
-        beta = math.atan2(y, x)
+    def _gap_ahead_m(self, x: float, y: float, beta: float | None = None) -> float:
+        """Arc length to the nearest visible peer ahead on the circle (inf: none); ``beta`` is
+        ``atan2(y, x)``, given when the caller has it."""
+        if beta is None:
+            beta = math.atan2(y, x)
         best = math.inf
-        r2 = self.p.detection_range_m ** 2
-        on = Mode.ON_CIRCLE
+        r2 = self._range2_m2
+        on = _ON_CIRCLE
+        own_id = self.uav_id
+        atan2 = math.atan2
         for j in self._peers:          # every tick on the circle: no intermediate list (see visible())
-            if j.mode is not on or j.uav_id == self.uav_id:
+            if j.mode is not on or j.uav_id == own_id:
                 continue
-            dx, dy = j.x_m - x, j.y_m - y
+            jx, jy = j.x_m, j.y_m
+            # (a % TWO_PI is wrap_2pi; the angle test first: it rejects more, and cheaper, than the range)
+            d = (atan2(jy, jx) - beta) % TWO_PI
+            if not (0.0 < d < _PI and d < best):
+                continue
+            dx, dy = jx - x, jy - y
             if dx * dx + dy * dy > r2:
                 continue
-            d = wrap_2pi(math.atan2(j.y_m, j.x_m) - beta)
-            if 0.0 < d < math.pi and d < best:
-                best = d
-        return best * self.p.circle.radius_m
+            best = d
+        return best * self._r_o
 
     def _begin_loiter(self, x: float, y: float, th: float, lp: tuple[float, float]) -> None:
         m = self.m
@@ -333,8 +355,8 @@ class CoordinationLaw:
         m = self.m
         seen = visible(x, y, peers, self.p.detection_range_m, self.uav_id)
         # A UAV already yielding keeps yielding until the blocker is clear by the hysteresis margin.
-        margin = self._hyst_m if (m.mode is Mode.COLLISION_AVOIDANCE and m.ca_cause == "corridor") else 0.0
-        if m.mode is Mode.INITIAL_LOITER or at_loop_end:
+        margin = self._hyst_m if (m.mode is _COLLISION_AVOIDANCE and m.ca_cause == "corridor") else 0.0
+        if m.mode is _INITIAL_LOITER or at_loop_end:
             ax, ay = m.anchor_x, m.anchor_y
         else:
             ax, ay = x, y
@@ -354,7 +376,7 @@ class CoordinationLaw:
                 self._enter_ca(x, y, "clearance", occupied,
                                f"decision point: clearance blocked by {', '.join(map(str, occupied))}")
                 return
-            m.mode = Mode.FINAL_APPROACH
+            m.mode = _FINAL_APPROACH
             m.line_phi = phi
             m.fa_turning = False
             m.turned = 0.0
@@ -364,23 +386,23 @@ class CoordinationLaw:
             m.slot_alpha0 = alpha_arr
             m.reason = f"decision point: clearance free, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
             return
-        if m.mode is not Mode.CRUISE:
+        if m.mode is not _CRUISE:
             if not math.isfinite(m.line_phi):   # from the Leave Point; after a loop keep the line
                 m.line_phi = math.atan2(y, x)
-            m.mode = Mode.CRUISE
+            m.mode = _CRUISE
             m.blockers = ()
             m.reason = (why + ": " if why else "") + "corridor free: cruise"
 
     def _enter_ca(self, x: float, y: float, cause: str, blockers: list[int], reason: str) -> None:
         m = self.m
-        if m.mode is Mode.INITIAL_LOITER:
+        if m.mode is _INITIAL_LOITER:
             m.turned = 0.0          # the initial loiter circle goes on, from the Leave Point
-        elif m.mode is not Mode.COLLISION_AVOIDANCE:
+        elif m.mode is not _COLLISION_AVOIDANCE:
             m.anchor_x, m.anchor_y = x, y
             m.turned = 0.0
             th = m.last_theta
             m.loiter_cx, m.loiter_cy = right_loiter_centre(x, y, th, self.p.r_l_m)
-        m.mode = Mode.COLLISION_AVOIDANCE
+        m.mode = _COLLISION_AVOIDANCE
         m.ca_cause = cause
         m.blockers = tuple(blockers)
         m.reason = reason
@@ -400,7 +422,7 @@ class CoordinationLaw:
         my_key = None
         out = []
         for j in seen:
-            if j.mode is Mode.ON_CIRCLE:
+            if j.mode is _ON_CIRCLE:
                 continue
             jx, jy = j.anchor_x_m, j.anchor_y_m
             if not (math.isfinite(jx) and math.isfinite(jy)):
@@ -476,33 +498,40 @@ class CoordinationLaw:
         m = self.m
         v = self._own_v
         mode = m.mode
-        if mode is Mode.INITIAL_LOITER or mode is Mode.COLLISION_AVOIDANCE:
+        if mode is _INITIAL_LOITER or mode is _COLLISION_AVOIDANCE:
             return self._out(self._v_c, self._loiter(x, y, th, v), transitioned)
-        if mode is Mode.CRUISE:
+        if mode is _CRUISE:
             return self._out(self._v_c, self._line_follow(x, y, th, m.line_phi), transitioned)
-        if mode is Mode.FINAL_APPROACH:
+        if mode is _FINAL_APPROACH:
             w = self._loiter(x, y, th, v) if m.fa_turning else self._line_follow(x, y, th, m.line_phi)
             return self._out(self._v_c, w, transitioned, t_s)
-        # ON_CIRCLE: virtual leader with phase (speed) and radial (vector field) feedback
-        a, k = self.p.airframe, self.p.coordination
-        r_o = self.p.circle.radius_m
+        # ON_CIRCLE: virtual leader with phase (speed) and radial (vector field) feedback. Every tick of
+        # most of a flight: written out with the constants of __init__ (same operations, same order).
         r = math.hypot(x, y)
         beta = math.atan2(y, x)
-        gap = self._gap_ahead_m(x, y)
-        e_phase = wrap_pi(self._slot(t_s) - beta)
+        gap = self._gap_ahead_m(x, y, beta)
+        a0 = m.slot_alpha0
+        slot = ((a0 + self._omega_c * (t_s - m.slot_t0) + _PI) % TWO_PI - _PI) if math.isfinite(a0) else NAN
+        e_phase = (slot - beta + _PI) % TWO_PI - _PI
         if abs(e_phase) > self._reslot_rad and gap >= self._guard_m:
             # far from its slot (held back, pushed off, delayed): take the free slot where it is, not a chase
             m.slot_alpha0, m.slot_t0 = beta, t_s
             m.reason = "slot too far: took the free slot where it is"
             transitioned = True
             e_phase = 0.0
-        v = a.v_c_mps + k.k_phase_per_s * r_o * e_phase
+            slot = self._slot(t_s)
+        v = self._v_c + self._k_phase_r_o * e_phase
         if gap < self._guard_m:
             # separation guard: never close on the UAV ahead below the safety distance, whatever the slot
+            a = self.p.airframe
             s = self.p.safety_distance_m
             frac = max(0.0, (gap - s) / (self._guard_m - s))
             v = min(v, a.v_min_mps + (a.v_c_mps - a.v_min_mps) * frac)
-        v = a.v_min_mps if v < a.v_min_mps else (a.v_max_mps if v > a.v_max_mps else v)
-        desired = beta + math.pi / 2 + math.atan(k.k_radial * (r - r_o) / self.p.r_l_m)
-        w = v / max(r, self.p.r_l_m) + k.k_heading_radps * wrap_pi(desired - th)
-        return self._out(v, self._clamp_w(w), transitioned, t_s)
+        v_min, v_max = self._v_min, self._v_max
+        v = v_min if v < v_min else (v_max if v > v_max else v)
+        r_l = self._r_l
+        desired = beta + _HALF_PI + math.atan(self._k_radial * (r - self._r_o) / r_l)
+        w = v / (r_l if r_l > r else r) + self._k_heading * ((desired - th + _PI) % TWO_PI - _PI)
+        w_max = self._w
+        w = -w_max if w < -w_max else (w_max if w > w_max else w)
+        return Command(mode, v, w, m.reason, m.anchor_x, m.anchor_y, slot, transitioned)
