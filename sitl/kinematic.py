@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable
 
 from companion.law import CoordinationLaw
 from companion.scenario import Scenario
@@ -66,8 +66,6 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     vs = [a.v_c_mps] * n
     laws = [CoordinationLaw(u.id, p) for u in scenario.uavs]
     updates = [law.update for law in laws]
-    cmds: list = [None] * n
-    modes = [Mode.INITIAL_LOITER] * n
     res = SimResult(scenario)
     rows_append = res.rows.append
     trans_append = res.transitions.append
@@ -101,24 +99,52 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     closure = 2.0 * v_hi * dt * (1.0 + 1e-6) + 1e-6
     step = 0
     t = 0.0
-    peers: _Peers = _Peers(())
+    peers: list[PeerState] = []
+    # next step's state; the lists swap each step (this step's positions stay for the separation)
+    xs2, ys2, ths2 = [0.0] * n, [0.0] * n, [0.0] * n
     while True:
         t = step * dt
-        # --- guidance: every law on the state of the step's start
+        sampled = step % sample_every == 0
+        keep_rows = sampled and record
+        # --- each UAV: its law on the state of the step's start (the peers' of the step before, as
+        # their last messages carry), the peer message it sends, then eq. (1) over the step
         n_on = 0
+        out_of_bounds = 0
+        sent: list[PeerState] = []
+        send = sent.append
         for i in rng:
-            c = updates[i](OwnState(xs[i], ys[i], ths[i], vs[i]), peers, t)
-            cmds[i] = c
+            x, y, th = xs[i], ys[i], ths[i]
+            c = updates[i](OwnState(x, y, th, vs[i]), peers, t)
+            mo = c.mode
             if c.transitioned:
-                trans_append(Transition(t, ids[i], c.mode.name, c.reason))
-            mo = modes[i] = c.mode
+                trans_append(Transition(t, ids[i], mo.name, c.reason))
             if mo is on_circle:
                 n_on += 1
+            v, w = c.v_mps, c.omega_radps
+            if keep_rows:
+                rows_append((t, ids[i], x, y, th, v, w, mo.name))
+            send(PeerState(ids[i], x, y, th, mo, c.anchor_x_m, c.anchor_y_m, c.slot_rad))
+            if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
+                out_of_bounds += 1
+            # min(max(v, lo), hi) written out (same values, NaN included), a call cheaper
+            v = v_lo if v_lo > v else v
+            v = v_hi if v_hi < v else v
+            w = w_lo if w_lo > w else w
+            w = w_hi if w_hi < w else w
+            if abs(w) > 1e-9:
+                th2 = th + w * dt
+                xs2[i] = x + v / w * (sin(th2) - sin(th))
+                ys2[i] = y - v / w * (cos(th2) - cos(th))
+                ths2[i] = (th2 + pi) % two_pi - pi
+            else:
+                xs2[i] = x + v * dt * cos(th)
+                ys2[i] = y + v * dt * sin(th)
+                ths2[i] = th
+            vs[i] = v
         # --- separation of this step's positions
-        sampled = step % sample_every == 0
         dmin = math.inf
         if n > 1:
-            full = sampled and record
+            full = keep_rows
             if full:
                 todo = range(len(pairs))
                 due.pop(step, None)
@@ -160,14 +186,11 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                 res.min_sep_pair = (ids[i], ids[j])
             if dk < s_safe:
                 res.violation_steps += 1
-        if sampled and record:
-            for i in rng:
-                c = cmds[i]
-                rows_append((t, ids[i], xs[i], ys[i], ths[i], c.v_mps, c.omega_radps, c.mode.name))
+        if keep_rows:
             res.separation.append((t, dmin))
         if progress is not None and step % progress_every == 0:
             progress(t, n_on)
-        # --- stop?
+        # --- stop? (the commands of a last step are not flown, so not counted against the bounds)
         if n_on == n:
             if all_on_since is None:
                 all_on_since = t
@@ -177,63 +200,10 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
             all_on_since = None
         if t >= t_max - 1e-9:
             break
-        # --- peer messages for the next step (built only if a law looks), then integrate eq. (1)
-        peers = _Peers((ids, xs[:], ys[:], ths[:], cmds[:]))
-        for i in rng:
-            c = cmds[i]
-            v, w = c.v_mps, c.omega_radps
-            if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
-                res.bound_violations += 1
-            # min(max(v, lo), hi) written out (same values, NaN included), a call cheaper
-            v = v_lo if v_lo > v else v
-            v = v_hi if v_hi < v else v
-            w = w_lo if w_lo > w else w
-            w = w_hi if w_hi < w else w
-            th = ths[i]
-            if abs(w) > 1e-9:
-                th2 = th + w * dt
-                xs[i] += v / w * (sin(th2) - sin(th))
-                ys[i] -= v / w * (cos(th2) - cos(th))
-                ths[i] = (th2 + pi) % two_pi - pi
-            else:
-                xs[i] += v * dt * cos(th)
-                ys[i] += v * dt * sin(th)
-            vs[i] = v
+        res.bound_violations += out_of_bounds
+        peers = sent
+        xs, xs2, ys, ys2, ths, ths2 = xs2, xs, ys2, ys, ths2, ths
         step += 1
     res.t_end_s = t
     res.steps = step + 1
     return res
-
-
-class _Peers(Sequence):
-    """The peer messages of one step, as a sequence of :class:`PeerState`, built on first use.
-
-    Most ticks no law looks at its peers (a loiter or the circle needs none), so the messages are
-    made only when one does; then once for every law of that step.
-    """
-
-    __slots__ = ("_src", "_list")
-
-    def __init__(self, src):
-        self._src = src
-        self._list = None
-
-    def _build(self) -> list[PeerState]:
-        if self._list is None:
-            if not self._src:
-                self._list = []
-            else:
-                ids, xs, ys, ths, cmds = self._src
-                self._list = [PeerState(ids[i], xs[i], ys[i], ths[i], c.mode, c.anchor_x_m, c.anchor_y_m, c.slot_rad)
-                              for i, c in enumerate(cmds)]
-        return self._list
-
-    def __iter__(self):
-        lst = self._list
-        return iter(lst if lst is not None else self._build())
-
-    def __len__(self):
-        return len(self._build())
-
-    def __getitem__(self, k):
-        return self._build()[k]
