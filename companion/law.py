@@ -309,8 +309,11 @@ class CoordinationLaw:
             if j.mode is not on or j.uav_id == own_id:
                 continue
             jx, jy = j.x_m, j.y_m
-            # (a % TWO_PI is wrap_2pi; the angle test first: it rejects more, and cheaper, than the range)
-            d = (atan2(jy, jx) - beta) % TWO_PI
+            # wrap_2pi(angle - beta) for a difference in [-2 pi, 2 pi]: the same value wherever the
+            # test below can pass. The angle test first: it rejects more, and cheaper, than the range.
+            d = atan2(jy, jx) - beta
+            if d < 0.0:
+                d += TWO_PI
             if not (0.0 < d < _PI and d < best):
                 continue
             dx, dy = jx - x, jy - y
