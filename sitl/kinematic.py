@@ -16,6 +16,10 @@ from companion.scenario import Scenario
 from companion.types import Mode, OwnState, PeerState
 
 
+#: steps a pair that can be in view stays listed before its distance is measured again
+_NEAR_STEPS = 20
+
+
 @dataclass
 class Transition:
     t_s: float
@@ -97,9 +101,19 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     due: dict[int, list[int]] = {0: list(range(len(pairs)))}
     next_check = [0] * len(pairs)
     closure = 2.0 * v_hi * dt * (1.0 + 1e-6) + 1e-6
+    # Peers in view: a law looks only at the peers within its detection range (its own test
+    # decides), so each law is given only those that can be in range; the others would be skipped.
+    # A pair measured D apart (both at one step) is out of range -- a law's position against the
+    # peer's message of the step before -- for floor((D - R) / (2 v_max dt)) steps; measured again
+    # only then. A pair that can be in range stays listed ``_NEAR_STEPS`` steps between measurements.
+    # The lists keep the order of the UAVs, so what a law sees is what it would keep of all of them.
+    det_far = p.detection_range_m * (1.0 + 1e-6) + 1e-3
+    near = [True] * len(pairs)
+    det_due: dict[int, list[int]] = {0: list(range(len(pairs)))}
+    in_view: list[list[int]] = [[j for j in rng if j != i] for i in rng]   # as ``near``: all of them
     step = 0
     t = 0.0
-    peers: list[PeerState] = []
+    seen_by: list[list[PeerState]] = [[] for _ in rng]
     # next step's state; the lists swap each step (this step's positions stay for the separation)
     xs2, ys2, ths2 = [0.0] * n, [0.0] * n, [0.0] * n
     while True:
@@ -114,7 +128,7 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
         send = sent.append
         for i in rng:
             x, y, th = xs[i], ys[i], ths[i]
-            c = updates[i](OwnState(x, y, th, vs[i]), peers, t)
+            c = updates[i](OwnState(x, y, th, vs[i]), seen_by[i], t)
             mo = c.mode
             if c.transitioned:
                 trans_append(Transition(t, ids[i], mo.name, c.reason))
@@ -201,7 +215,31 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
         if t >= t_max - 1e-9:
             break
         res.bound_violations += out_of_bounds
-        peers = sent
+        # --- who is in view of whom next step (positions of this step, as ``sent`` carries them)
+        changed = False
+        for k in det_due.pop(step, ()):
+            i, j = pairs[k]
+            dx, dy = xs[i] - xs[j], ys[i] - ys[j]
+            d = sqrt(dx * dx + dy * dy)
+            q = int((d - det_far) / closure) if d > det_far else 0   # (NaN: in view)
+            is_near = q < 1
+            if is_near is not near[k]:
+                near[k] = is_near
+                changed = True
+            nxt = step + (_NEAR_STEPS if is_near else q)
+            lst = det_due.get(nxt)
+            if lst is None:
+                det_due[nxt] = [k]
+            else:
+                lst.append(k)
+        if changed:
+            for lst in in_view:
+                lst.clear()
+            for k, (i, j) in enumerate(pairs):   # i < j, in order: every list stays in UAV order
+                if near[k]:
+                    in_view[i].append(j)
+                    in_view[j].append(i)
+        seen_by = [[sent[j] for j in view] for view in in_view]
         xs, xs2, ys, ys2, ths, ths2 = xs2, xs, ys2, ys, ths2, ths
         step += 1
     res.t_end_s = t
