@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from operator import itemgetter
+from typing import Callable, Sequence
 
 from companion.law import CoordinationLaw
 from companion.scenario import Scenario
@@ -111,9 +112,10 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     near = [True] * len(pairs)
     det_due: dict[int, list[int]] = {0: list(range(len(pairs)))}
     in_view: list[list[int]] = [[j for j in rng if j != i] for i in rng]   # as ``near``: all of them
+    pick_views = [_picker(view) for view in in_view]
     step = 0
     t = 0.0
-    seen_by: list[list[PeerState]] = [[] for _ in rng]
+    seen_by: list[Sequence[PeerState]] = [() for _ in rng]
     # next step's state; the lists swap each step (this step's positions stay for the separation)
     xs2, ys2, ths2 = [0.0] * n, [0.0] * n, [0.0] * n
     while True:
@@ -239,9 +241,20 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                 if near[k]:
                     in_view[i].append(j)
                     in_view[j].append(i)
-        seen_by = [[sent[j] for j in view] for view in in_view]
+            pick_views = [_picker(view) for view in in_view]
+        seen_by = [pick(sent) for pick in pick_views]
         xs, xs2, ys, ys2, ths, ths2 = xs2, xs, ys2, ys, ths2, ths
         step += 1
     res.t_end_s = t
     res.steps = step + 1
     return res
+
+
+def _picker(view: list[int]) -> Callable[[list], tuple]:
+    """``items -> tuple(items[j] for j in view)``, at C speed where it can be."""
+    if len(view) >= 2:
+        return itemgetter(*view)
+    if view:
+        j = view[0]
+        return lambda items: (items[j],)
+    return lambda items: ()
