@@ -140,14 +140,15 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
             if keep_rows:
                 rows_append((t, ids[i], x, y, th, v, w, mo.name))
             send(PeerState(ids[i], x, y, th, mo, c.anchor_x_m, c.anchor_y_m, c.slot_rad))
-            if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
-                out_of_bounds += 1
-            # min(max(v, lo), hi) written out (same values, NaN included), a call cheaper
-            v = v_lo if v_lo > v else v
-            v = v_hi if v_hi < v else v
-            w = w_lo if w_lo > w else w
-            w = w_hi if w_hi < w else w
-            if abs(w) > 1e-9:
+            if not (v_lo <= v <= v_hi and w_lo <= w <= w_hi):    # (within: nothing to count or clamp)
+                if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
+                    out_of_bounds += 1
+                # min(max(v, lo), hi) written out (same values, NaN included), a call cheaper
+                v = v_lo if v_lo > v else v
+                v = v_hi if v_hi < v else v
+                w = w_lo if w_lo > w else w
+                w = w_hi if w_hi < w else w
+            if w > 1e-9 or w < -1e-9:       # abs(w) > 1e-9
                 th2 = th + w * dt
                 xs2[i] = x + v / w * (sin(th2) - sin(th))
                 ys2[i] = y - v / w * (cos(th2) - cos(th))
