@@ -164,10 +164,10 @@ class CoordinationLaw:
             # Never raise in flight: hold the last state, command a gentle loiter.
             return self._out(self._v_c, -self._w_nom, False)
         v_own = own.v_mps
-        self._own_v = v_own if (isfinite(v_own) and v_own > 0.0) else self._v_c
         self._peers = peers
         transitioned = False
         if not m.started:
+            self._own_v = v_own if (isfinite(v_own) and v_own > 0.0) else self._v_c
             self._start(x, y, th, peers, t_s)
             transitioned = True
         last_theta = m.last_theta       # the turn since the last tick (dth below) is taken only where it counts
@@ -179,8 +179,9 @@ class CoordinationLaw:
         m.last_t = t_s
 
         mode = m.mode
-        if mode is _ON_CIRCLE:      # the most frequent state first
-            return self._command(x, y, th, t_s, transitioned)
+        if mode is _ON_CIRCLE:      # the most frequent state first (it needs no own speed)
+            return self._on_circle(x, y, th, t_s, transitioned)
+        self._own_v = v_own if (isfinite(v_own) and v_own > 0.0) else self._v_c
         dth = abs(wrap_pi(th - last_theta)) if isfinite(last_theta) else 0.0
         if mode is _INITIAL_LOITER:
             if m.exiting:
@@ -508,8 +509,12 @@ class CoordinationLaw:
         if mode is _FINAL_APPROACH:
             w = self._loiter(x, y, th, v) if m.fa_turning else self._line_follow(x, y, th, m.line_phi)
             return self._out(self._v_c, w, transitioned, t_s)
-        # ON_CIRCLE: virtual leader with phase (speed) and radial (vector field) feedback. Every tick of
-        # most of a flight: written out with the constants of __init__ (same operations, same order).
+        return self._on_circle(x, y, th, t_s, transitioned)
+
+    def _on_circle(self, x: float, y: float, th: float, t_s: float, transitioned: bool) -> Command:
+        """ON_CIRCLE: virtual leader with phase (speed) and radial (vector field) feedback. Every tick
+        of most of a flight: written out with the constants of __init__ (same operations, same order)."""
+        m = self.m
         r = math.hypot(x, y)
         beta = math.atan2(y, x)
         gap = self._gap_ahead_m(x, y, beta)
@@ -537,4 +542,4 @@ class CoordinationLaw:
         w = v / (r_l if r_l > r else r) + self._k_heading * ((desired - th + _PI) % TWO_PI - _PI)
         w_max = self._w
         w = -w_max if w < -w_max else (w_max if w > w_max else w)
-        return Command(mode, v, w, m.reason, m.anchor_x, m.anchor_y, slot, transitioned)
+        return Command(_ON_CIRCLE, v, w, m.reason, m.anchor_x, m.anchor_y, slot, transitioned)
