@@ -82,6 +82,9 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     sample_every = max(1, int(round(sample / dt)))
     progress_every = max(1, int(round(10.0 / dt)))
     on_circle = Mode.ON_CIRCLE
+    mode_names = [""] * (max(Mode) + 1)         # by value: Mode.name is a property, costly per row
+    for mo in Mode:
+        mode_names[mo] = mo.name
     pi, two_pi = math.pi, 2 * math.pi
     sin, cos, hypot, sqrt = math.sin, math.cos, math.hypot, math.sqrt
     rng = range(n)
@@ -138,7 +141,7 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                 n_on += 1
             v, w = c.v_mps, c.omega_radps
             if keep_rows:
-                rows_append((t, ids[i], x, y, th, v, w, mo.name))
+                rows_append((t, ids[i], x, y, th, v, w, mode_names[mo]))
             send(PeerState(ids[i], x, y, th, mo, c.anchor_x_m, c.anchor_y_m, c.slot_rad))
             if not (v_lo <= v <= v_hi and w_lo <= w <= w_hi):    # (within: nothing to count or clamp)
                 if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
