@@ -156,7 +156,10 @@ class CoordinationLaw:
     # ------------------------------------------------------------------ main entry
 
     def update(self, own: OwnState, peers: Sequence[PeerState], t_s: float) -> Command:
-        """One tick: the state, ``(v, omega)`` within bounds, and what the peers must learn of us."""
+        """One tick: the state, ``(v, omega)`` within bounds, and what the peers must learn of us.
+
+        ``own`` and ``peers`` are read during the call only: a caller may reuse the objects (the
+        kinematic simulator overwrites its peer messages in place)."""
         m = self.m
         x, y, th = own.x_m, own.y_m, own.theta_rad
         isfinite = math.isfinite

@@ -118,7 +118,13 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     pick_views = [_picker(view) for view in in_view]
     step = 0
     t = 0.0
-    seen_by: list[Sequence[PeerState]] = [() for _ in rng]
+    # Peer messages: two sets of PeerState, one written while the laws read the other (the step
+    # before's), each overwritten in place, not made anew every step. So a law must keep no
+    # PeerState past its tick: tests/test_sim_identity.py flies the same against fresh messages.
+    nan = math.nan
+    msgs = [[PeerState(u, nan, nan, nan, Mode.INITIAL_LOITER, nan, nan, nan) for u in ids] for _ in range(2)]
+    views_of: list = [None, None]      # per set: (the pick_views they follow, what each law is given)
+    seen_by: list[Sequence[PeerState]] = [() for _ in rng]    # no messages yet at the first step
     # next step's state; the lists swap each step (this step's positions stay for the separation)
     xs2, ys2, ths2 = [0.0] * n, [0.0] * n, [0.0] * n
     while True:
@@ -129,8 +135,7 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
         # their last messages carry), the peer message it sends, then eq. (1) over the step
         n_on = 0
         out_of_bounds = 0
-        sent: list[PeerState] = []
-        send = sent.append
+        sent = msgs[(step + 1) & 1]
         for i in rng:
             x, y, th = xs[i], ys[i], ths[i]
             c = updates[i](OwnState(x, y, th, vs[i]), seen_by[i], t)
@@ -142,7 +147,14 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
             v, w = c.v_mps, c.omega_radps
             if keep_rows:
                 rows_append((t, ids[i], x, y, th, v, w, mode_names[mo]))
-            send(PeerState(ids[i], x, y, th, mo, c.anchor_x_m, c.anchor_y_m, c.slot_rad))
+            msg = sent[i]
+            msg.x_m = x
+            msg.y_m = y
+            msg.theta_rad = th
+            msg.mode = mo
+            msg.anchor_x_m = c.anchor_x_m
+            msg.anchor_y_m = c.anchor_y_m
+            msg.slot_rad = c.slot_rad
             if not (v_lo <= v <= v_hi and w_lo <= w <= w_hi):    # (within: nothing to count or clamp)
                 if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
                     out_of_bounds += 1
@@ -246,7 +258,10 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                     in_view[i].append(j)
                     in_view[j].append(i)
             pick_views = [_picker(view) for view in in_view]
-        seen_by = [pick(sent) for pick in pick_views]
+        views = views_of[(step + 1) & 1]
+        if views is None or views[0] is not pick_views:
+            views = views_of[(step + 1) & 1] = (pick_views, [pick(sent) for pick in pick_views])
+        seen_by = views[1]
         xs, xs2, ys, ys2, ths, ths2 = xs2, xs, ys2, ys, ths2, ths
         step += 1
     res.t_end_s = t
