@@ -143,6 +143,7 @@ class CoordinationLaw:
         self._k_phase_r_o = k.k_phase_per_s * r_o
         self._k_radial = k.k_radial
         self._k_heading = k.k_heading_radps
+        self._line_gain_per_m = k.line_gain_per_m
         self._range2_m2 = params.detection_range_m ** 2
 
     # ------------------------------------------------------------------ memory
@@ -477,10 +478,11 @@ class CoordinationLaw:
 
     def _line_follow(self, x: float, y: float, th: float, phi: float) -> float:
         """Turn rate that holds the radial line of angle ``phi``, flown toward the centre."""
-        k = self.p.coordination
         e = x * math.sin(phi) - y * math.cos(phi)   # cross-track, positive left of the inbound path
-        desired = phi + math.pi - math.atan(k.line_gain_per_m * e)
-        return self._clamp_w(k.k_heading_radps * wrap_pi(desired - th))
+        desired = phi + _PI - math.atan(self._line_gain_per_m * e)
+        w = self._k_heading * ((desired - th + _PI) % TWO_PI - _PI)     # (wrap_pi and _clamp_w written out)
+        w_max = self._w
+        return -w_max if w < -w_max else (w_max if w > w_max else w)
 
     def _loiter(self, x: float, y: float, th: float, v: float) -> float:
         """Turn rate that flies the clockwise ground circle of radius R_l about the loiter centre.
@@ -492,14 +494,15 @@ class CoordinationLaw:
         a gust, a late start of the turn).
         """
         m = self.m
-        r_l = self.p.r_l_m
+        r_l = self._r_l
         dx, dy = x - m.loiter_cx, y - m.loiter_cy
         r = math.hypot(dx, dy)
         if not math.isfinite(r) or r < 1e-6:
             return -self._w
-        k = self.p.coordination
-        desired = math.atan2(dy, dx) - math.pi / 2 - math.atan(k.k_radial * (r - r_l) / r_l)
-        return self._clamp_w(-v / r_l + k.k_heading_radps * wrap_pi(desired - th))
+        desired = math.atan2(dy, dx) - _HALF_PI - math.atan(self._k_radial * (r - r_l) / r_l)
+        w = -v / r_l + self._k_heading * ((desired - th + _PI) % TWO_PI - _PI)   # (wrap_pi and _clamp_w written out)
+        w_max = self._w
+        return -w_max if w < -w_max else (w_max if w > w_max else w)
 
     def _command(self, x: float, y: float, th: float, t_s: float, transitioned: bool) -> Command:
         m = self.m
