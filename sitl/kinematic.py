@@ -176,17 +176,11 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
         # --- separation of this step's positions
         dmin = math.inf
         if n > 1:
-            full = keep_rows
-            if full:
-                todo = range(len(pairs))
-                due.pop(step, None)
-            else:
-                todo = due.pop(step, ())
             best = res.min_sep_m
             thr = best if best > s_safe else s_safe
             kmin, dk, dk2 = -1, math.inf, math.inf
-            for k in todo:
-                if not full and next_check[k] != step:
+            for k in due.pop(step, ()):
+                if next_check[k] != step:
                     continue      # a stale entry: this pair was rescheduled
                 i, j = pairs[k]
                 dx, dy = xs[i] - xs[j], ys[i] - ys[j]
@@ -211,13 +205,27 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                     due[nxt] = [k]
                 else:
                     lst.append(k)
-            dmin = dk
+            # the pairs not measured are at least thr apart: neither a new smallest nor a violation
             if kmin >= 0 and dk < best:
                 res.min_sep_m, res.min_sep_t_s = dk, t
                 i, j = pairs[kmin]
                 res.min_sep_pair = (ids[i], ids[j])
             if dk < s_safe:
                 res.violation_steps += 1
+            if keep_rows:         # the sample: the smallest distance of every pair, as the reference takes it
+                sd, sd2 = math.inf, math.inf
+                for i, j in pairs:
+                    dx, dy = xs[i] - xs[j], ys[i] - ys[j]
+                    if big:
+                        if hypot(dx, dy) <= sd + 1e-6:
+                            dn = float(np_hypot(dx, dy))
+                            if dn < sd:
+                                sd = dn
+                    else:
+                        d2 = dx * dx + dy * dy
+                        if d2 < sd2:
+                            sd2 = d2
+                dmin = sd if big else sqrt(sd2)
         if keep_rows:
             res.separation.append((t, dmin))
         if progress is not None and step % progress_every == 0:
