@@ -2,8 +2,14 @@
 
 Fixed step ``dt``; every UAV's command is saturated to the airframe's bounds, then integrated
 exactly over the step (a circular arc for constant ``(v, omega)``). Each step every law sees the
-peers' states of the step's start (what their peer messages would carry), filtered by its own
-detection range inside the law. Deterministic for a given scenario.
+peers' messages of the step before (their state at its start, their mode, anchor and slot), filtered
+by its own detection range inside the law. Deterministic for a given scenario.
+
+Speed (tools/bench_sim.py; tests/test_sim_identity.py proves it flies as the plain simulator of
+tests/reference_kinematic.py, bit for bit): one pass per UAV and step; each law is given only the
+peers that can be within its detection range (a superset, in UAV order: the law's own range test
+still decides); the peer messages are two sets of PeerState overwritten in place; separation pairs
+are measured only when they could set a new minimum or a violation.
 """
 from __future__ import annotations
 
