@@ -4,13 +4,15 @@ kinematic simulator, its real-time factor, the campaign's throughput per core, a
 guidance decision with 10 and 50 peers in view.
 
     python tools/bench_sim.py            # targets: paper >= 2000x real time, one decision with 50 peers < 0.5 ms
+    python tools/bench_sim.py --profile  # then where the paper scenario's time goes (cProfile, top functions)
 
 Times are the best of a few runs, wall clock and process CPU (on a shared machine the CPU time is
-the steadier figure).
+the steadier figure; the load average printed first says how shared it was).
 """
 from __future__ import annotations
 
 import math
+import os
 import statistics
 import sys
 import time
@@ -58,7 +60,20 @@ def decision_cost(n_peers: int, reps: int = 20000) -> float:
     return (time.perf_counter() - t0) / reps
 
 
-def main() -> int:
+def profile(scenario, top: int = 15) -> None:
+    import cProfile
+    import pstats
+    prof = cProfile.Profile()
+    prof.runcall(simulate, scenario)
+    print(f"profile of the paper scenario (cProfile: its overhead inflates the times; the shares are what counts), "
+          f"top {top} by own time:")
+    pstats.Stats(prof, stream=sys.stdout).strip_dirs().sort_stats("tottime").print_stats(top)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if hasattr(os, "getloadavg"):
+        print("load average %.2f %.2f %.2f (1, 5, 15 min) on %d cores" % (*os.getloadavg(), os.cpu_count() or 0))
     paper = load_scenario()
     wall, res = best_of(lambda: simulate(paper), n=5)
     cpu, _ = best_of(lambda: simulate(paper), n=5, clock=time.process_time)
@@ -84,6 +99,8 @@ def main() -> int:
     for n in (10, 50):
         c = statistics.median(decision_cost(n) for _ in range(3))
         print(f"one decision, {n} peers in view: {c * 1e3:.4f} ms  [target < 0.5 ms]")
+    if "--profile" in argv:
+        profile(paper)
     return 0
 
 
