@@ -3,6 +3,7 @@ where every UAV flew (every recorded sample), so an optimised simulator or law c
 bit for bit against a reference recorded before the optimisation.
 
     python -m tests.sim_fingerprint --reference > tests/data/sim_reference.json   # re-record (on purpose)
+    python -m tests.sim_fingerprint --check      # today's runs against the recorded file, whatever law.py's hash
 
 ``--reference`` records with the unoptimised simulator (tests/reference_kinematic.py), the
 default with ``sitl.kinematic``. The file also keeps the hash of companion/law.py it was made with.
@@ -51,7 +52,24 @@ def fingerprint(res) -> dict:
     }
 
 
+def check() -> int:
+    """Fingerprints of today's simulator and law against tests/data/sim_reference.json, with and
+    without recording, whether or not companion/law.py changed since it was recorded (a refactored
+    law must still decide the same)."""
+    ref = json.loads((Path(__file__).parent / "data" / "sim_reference.json").read_text())
+    bad = 0
+    for name, sc in cases():
+        fp, bare = fingerprint(simulate(sc)), fingerprint(simulate(sc, record=False))
+        same = fp == ref[name] and all(bare[k] == ref[name][k] for k in ("transitions", "t_end_s", "steps", "min_sep",
+                                                                         "violation_steps", "bound_violations"))
+        print(f"{name}: {'same' if same else 'DIFFERENT'}")
+        bad += not same
+    return 1 if bad else 0
+
+
 def main() -> int:
+    if "--check" in sys.argv[1:]:
+        return check()
     sim = simulate
     if "--reference" in sys.argv[1:]:
         from tests.reference_kinematic import simulate as sim
