@@ -424,6 +424,8 @@ class CoordinationLaw:
         one-sided (our safety circle is not on j's corridor) or mutual and j has priority.
         Peers on the circle are the clearance rule's business, not this one's.
         """
+        if not seen:
+            return []       # (most cruise ticks: nobody in view)
         d_fcp = self.p.d_fcp_m
         thr = self._block_m + margin_m
         mine = corridor_segment(ax, ay, d_fcp)
