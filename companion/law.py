@@ -135,7 +135,7 @@ class CoordinationLaw:
         self._rejoin_radial_m = 0.25 * params.r_l_m
         # Too near: the initial right loiter would come closer than the safety distance to the circle.
         self._clear_centre_m = params.circle.radius_m + params.r_l_m + params.safety_distance_m
-        # Constants of the per-tick commands (the on-circle one is written out, see _command).
+        # Constants of the per-tick commands (the on-circle one is written out, see _on_circle).
         self._r_o = r_o
         self._r_l = params.r_l_m
         self._v_min, self._v_max = a.v_min_mps, a.v_max_mps

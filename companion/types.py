@@ -1,4 +1,6 @@
-"""The law's inputs and outputs. Plain frozen dataclasses; SI units; circle-centred East-North frame.
+"""The law's inputs and outputs. Plain slotted dataclasses, used as values (not frozen: a frozen
+dataclass costs five times as much to make, and the simulator makes millions); SI units;
+circle-centred East-North frame.
 
 The frame: metres East (``x``) and North (``y``) of the objective circle's centre; headings are
 math angles, radians counter-clockwise from East. MAVLink's NED / yaw-from-North is converted at
