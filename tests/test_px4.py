@@ -171,7 +171,7 @@ def _swarm_file(work: Path, uid: int, uri: str, centre_lat: float, centre_lon: f
 
 def _companion(cfg: Path, inst, log_dir: Path, engage: bool = True) -> subprocess.Popen:
     log_dir.mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([sys.executable, "-m", "companion.px4_companion", "--config", str(cfg), "--id",
+    return subprocess.Popen([sys.executable, "-m", "companion.process", "--config", str(cfg), "--id",
                              str(inst.sysid), "--autopilot", inst.companion_uri, "--log-dir", str(log_dir),
                              *(["--engage"] if engage else [])],
                             stdout=open(log_dir / "stderr.log", "w"), stderr=subprocess.STDOUT)
@@ -287,12 +287,22 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
         p.send_signal(signal.SIGTERM)
         p.wait(15)
     assert p.returncode == 0
+    # orbit analyze reads a PX4 flight: no autopilot.tlog (MAVSDK), the offboard figures instead
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "analyze", str(d), "--out", str(work / "an"),
+                        "--no-plots", "--quiet"], capture_output=True, text=True, timeout=120)
+    rep = json.loads((work / "an" / "analysis.json").read_text())["uavs"][str(inst.sysid)]
+    assert rep["setpoint_lag"] is None and rep["autopilot"]["autopilot"] == "px4"
+    assert rep["autopilot"]["setpoints_sent"] > 100 and rep["autopilot"]["com_of_loss_t_s"] == pytest.approx(0.5 * SPEED)
+    assert "PX4 offboard:" in r.stdout and "COM_OBL_RC_ACT" in r.stdout
 
 
 @needs_px4
 def test_killed_companion_px4_leaves_offboard(aircraft):
     inst, gcs, work = aircraft
-    cfg = work / "one.yaml"
+    d0 = yaml.safe_load((work / "one.yaml").read_text())
+    d0["vehicles"][0]["autopilot_type"] = "px4"       # forced: straight to the MAVSDK backend
+    cfg = work / "forced.yaml"
+    cfg.write_text(yaml.safe_dump(d0))
     d = work / "c2"
     p = _companion(cfg, inst, d)
     try:
@@ -312,6 +322,75 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
     time.sleep(5.0 / SPEED)
     s = gcs.snapshot()
     assert s.armed and s.rel_alt_m > 20.0 and gcs.mode() != "OFFBOARD"
+
+
+@needs_px4
+def test_a_companion_forced_to_ardupilot_refuses_a_px4(aircraft):
+    inst, gcs, work = aircraft
+    d0 = yaml.safe_load((work / "one.yaml").read_text())
+    d0["vehicles"][0]["autopilot_type"] = "ardupilot"
+    cfg = work / "ardu.yaml"
+    cfg.write_text(yaml.safe_dump(d0))
+    p = _companion(cfg, inst, work / "c3")
+    assert p.wait(60) == 1
+    dec = _decisions(work / "c3")
+    assert [e["event"] for e in dec].count("refused") == 1
+    assert any("not ArduPilot" in e.get("reason", "") for e in dec if e["event"] == "refused")
+    assert not any(e["event"] in ("engaged", "engage_requested") for e in dec)
+    assert gcs.mode() != "OFFBOARD"
+
+
+@needs_px4
+def test_preflight_reads_px4_parameters_and_recommends_com_obl_rc_act(aircraft):
+    """orbit preflight on the real PX4: its own parameter names (FW_R_LIM, FW_AIRSPD_*, MAV_SYS_ID,
+    COM_OF_LOSS_T, COM_OBL_RC_ACT, read bytewise for integers) and the offboard-loss recommendation."""
+    inst, gcs, work = aircraft
+    tr = gcs.snapshot()
+    cfg = _swarm_file(work, inst.sysid, inst.companion_uri, tr.lat_deg, tr.lon_deg)
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "preflight", "--swarm", str(cfg), "--timeout-s", "20",
+                        "--listen-s", "1"],
+                       capture_output=True, text=True, timeout=120)
+    out = r.stdout
+    print(out)
+    assert "PX4 fixed wing" in out and "FW_R_LIM" in out and "FW_AIRSPD_MIN..MAX" in out
+    assert "FW_AIRSPD_TRIM" in out and "COM_OF_LOSS_T" in out
+    assert f"MAV_SYS_ID {inst.sysid} = vehicle.id" in out            # an INT32 parameter decoded bytewise
+    # the SITL's COM_OBL_RC_ACT is 0 (Position mode): a FAIL that names the recommended value and why
+    assert "COM_OBL_RC_ACT 0 (Position mode)" in out and "recommended 5 (Hold)" in out
+    assert "set COM_OBL_RC_ACT 5" in out
+    assert r.returncode == 1, r.stderr
+
+
+@needs_px4
+def test_orbit_sitl_px4_takes_one_aircraft_off_and_prints_its_companion_uri(tmp_path):
+    sc = yaml.safe_load((Path(__file__).resolve().parent.parent / "sitl/px4/scenarios/px4_3uav.yaml").read_text())
+    sc["uavs"] = sc["uavs"][:1]
+    f = tmp_path / "one.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "sitl", str(f), "--autopilot", "px4", "--px4", PX4,
+                        "--speedup", str(SPEED), "--duration-s", "3", "--out-dir", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=400)
+    print(r.stdout, r.stderr[-2000:])
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "udpin:127.0.0.1:14540" in r.stdout          # instance 0, sysid 1: orbit companion --autopilot
+    assert "AUTO.LOITER" in r.stdout and "stopped at t=" in r.stdout
+    rows = (tmp_path / "out" / "truth.csv").read_text().splitlines()
+    assert len(rows) > 2
+
+
+def test_autopilot_type_is_validated_in_one_line(tmp_path):
+    from companion.process import main
+    cfg = _swarm_file(tmp_path, 1, "udpin:127.0.0.1:14541", 47.0, 8.0)
+    d = yaml.safe_load(cfg.read_text())
+    d["vehicles"][0]["autopilot_type"] = "inav"
+    cfg.write_text(yaml.safe_dump(d))
+    import io
+    from contextlib import redirect_stderr
+    err = io.StringIO()
+    with redirect_stderr(err):
+        assert main(["--config", str(cfg), "--id", "1"]) == 2
+    line = err.getvalue().strip()
+    assert len(line.splitlines()) == 1 and "vehicles[0].autopilot_type" in line and "ardupilot" in line
 
 
 @needs_px4
