@@ -2,18 +2,29 @@
 
 Fixed step ``dt``; every UAV's command is saturated to the airframe's bounds, then integrated
 exactly over the step (a circular arc for constant ``(v, omega)``). Each step every law sees the
-peers' states of the step's start (what their peer messages would carry), filtered by its own
-detection range inside the law. Deterministic for a given scenario.
+peers' messages of the step before (their state at its start, their mode, anchor and slot), filtered
+by its own detection range inside the law. Deterministic for a given scenario.
+
+Speed (tools/bench_sim.py; tests/test_sim_identity.py proves it flies as the plain simulator of
+tests/reference_kinematic.py, bit for bit): one pass per UAV and step; each law is given only the
+peers that can be within its detection range (a superset, in UAV order: the law's own range test
+still decides); the peer messages are two sets of PeerState overwritten in place; separation pairs
+are measured only when they could set a new minimum or a violation.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from operator import itemgetter
 from typing import Callable, Sequence
 
 from companion.law import CoordinationLaw
 from companion.scenario import Scenario
 from companion.types import Mode, OwnState, PeerState
+
+
+#: steps a pair that can be in view stays listed before its distance is measured again
+_NEAR_STEPS = 20
 
 
 @dataclass
@@ -66,8 +77,6 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     vs = [a.v_c_mps] * n
     laws = [CoordinationLaw(u.id, p) for u in scenario.uavs]
     updates = [law.update for law in laws]
-    cmds: list = [None] * n
-    modes = [Mode.INITIAL_LOITER] * n
     res = SimResult(scenario)
     rows_append = res.rows.append
     trans_append = res.transitions.append
@@ -79,6 +88,9 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     sample_every = max(1, int(round(sample / dt)))
     progress_every = max(1, int(round(10.0 / dt)))
     on_circle = Mode.ON_CIRCLE
+    mode_names = [""] * (max(Mode) + 1)         # by value: Mode.name is a property, costly per row
+    for mo in Mode:
+        mode_names[mo] = mo.name
     pi, two_pi = math.pi, 2 * math.pi
     sin, cos, hypot, sqrt = math.sin, math.cos, math.hypot, math.sqrt
     rng = range(n)
@@ -99,36 +111,82 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     due: dict[int, list[int]] = {0: list(range(len(pairs)))}
     next_check = [0] * len(pairs)
     closure = 2.0 * v_hi * dt * (1.0 + 1e-6) + 1e-6
+    # Peers in view: a law looks only at the peers within its detection range (its own test
+    # decides), so each law is given only those that can be in range; the others would be skipped.
+    # A pair measured D apart (both at one step) is out of range -- a law's position against the
+    # peer's message of the step before -- for floor((D - R) / (2 v_max dt)) steps; measured again
+    # only then. A pair that can be in range stays listed ``_NEAR_STEPS`` steps between measurements.
+    # The lists keep the order of the UAVs, so what a law sees is what it would keep of all of them.
+    det_far = p.detection_range_m * (1.0 + 1e-6) + 1e-3
+    near = [True] * len(pairs)
+    det_due: dict[int, list[int]] = {0: list(range(len(pairs)))}
+    in_view: list[list[int]] = [[j for j in rng if j != i] for i in rng]   # as ``near``: all of them
+    pick_views = [_picker(view) for view in in_view]
     step = 0
     t = 0.0
-    peers: _Peers = _Peers(())
+    # Peer messages: two sets of PeerState, one written while the laws read the other (the step
+    # before's), each overwritten in place, not made anew every step. So a law must keep no
+    # PeerState past its tick: tests/test_sim_identity.py flies the same against fresh messages.
+    nan = math.nan
+    msgs = [[PeerState(u, nan, nan, nan, Mode.INITIAL_LOITER, nan, nan, nan) for u in ids] for _ in range(2)]
+    views_of: list = [None, None]      # per set: (the pick_views they follow, what each law is given)
+    seen_by: list[Sequence[PeerState]] = [() for _ in rng]    # no messages yet at the first step
+    # next step's state; the lists swap each step (this step's positions stay for the separation)
+    xs2, ys2, ths2 = [0.0] * n, [0.0] * n, [0.0] * n
     while True:
         t = step * dt
-        # --- guidance: every law on the state of the step's start
+        sampled = step % sample_every == 0
+        keep_rows = sampled and record
+        # --- each UAV: its law on the state of the step's start (the peers' of the step before, as
+        # their last messages carry), the peer message it sends, then eq. (1) over the step
         n_on = 0
+        out_of_bounds = 0
+        sent = msgs[(step + 1) & 1]
         for i in rng:
-            c = updates[i](OwnState(xs[i], ys[i], ths[i], vs[i]), peers, t)
-            cmds[i] = c
+            x, y, th = xs[i], ys[i], ths[i]
+            c = updates[i](OwnState(x, y, th, vs[i]), seen_by[i], t)
+            mo = c.mode
             if c.transitioned:
-                trans_append(Transition(t, ids[i], c.mode.name, c.reason))
-            mo = modes[i] = c.mode
+                trans_append(Transition(t, ids[i], mo.name, c.reason))
             if mo is on_circle:
                 n_on += 1
+            v, w = c.v_mps, c.omega_radps
+            if keep_rows:
+                rows_append((t, ids[i], x, y, th, v, w, mode_names[mo]))
+            msg = sent[i]
+            msg.x_m = x
+            msg.y_m = y
+            msg.theta_rad = th
+            msg.mode = mo
+            msg.anchor_x_m = c.anchor_x_m
+            msg.anchor_y_m = c.anchor_y_m
+            msg.slot_rad = c.slot_rad
+            if not (v_lo <= v <= v_hi and w_lo <= w <= w_hi):    # (within: nothing to count or clamp)
+                if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
+                    out_of_bounds += 1
+                # min(max(v, lo), hi) written out (same values, NaN included), a call cheaper
+                v = v_lo if v_lo > v else v
+                v = v_hi if v_hi < v else v
+                w = w_lo if w_lo > w else w
+                w = w_hi if w_hi < w else w
+            if w > 1e-9 or w < -1e-9:       # abs(w) > 1e-9
+                th2 = th + w * dt
+                xs2[i] = x + v / w * (sin(th2) - sin(th))
+                ys2[i] = y - v / w * (cos(th2) - cos(th))
+                ths2[i] = (th2 + pi) % two_pi - pi
+            else:
+                xs2[i] = x + v * dt * cos(th)
+                ys2[i] = y + v * dt * sin(th)
+                ths2[i] = th
+            vs[i] = v
         # --- separation of this step's positions
-        sampled = step % sample_every == 0
         dmin = math.inf
         if n > 1:
-            full = sampled and record
-            if full:
-                todo = range(len(pairs))
-                due.pop(step, None)
-            else:
-                todo = due.pop(step, ())
             best = res.min_sep_m
             thr = best if best > s_safe else s_safe
             kmin, dk, dk2 = -1, math.inf, math.inf
-            for k in todo:
-                if not full and next_check[k] != step:
+            for k in due.pop(step, ()):
+                if next_check[k] != step:
                     continue      # a stale entry: this pair was rescheduled
                 i, j = pairs[k]
                 dx, dy = xs[i] - xs[j], ys[i] - ys[j]
@@ -153,21 +211,32 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                     due[nxt] = [k]
                 else:
                     lst.append(k)
-            dmin = dk
+            # the pairs not measured are at least thr apart: neither a new smallest nor a violation
             if kmin >= 0 and dk < best:
                 res.min_sep_m, res.min_sep_t_s = dk, t
                 i, j = pairs[kmin]
                 res.min_sep_pair = (ids[i], ids[j])
             if dk < s_safe:
                 res.violation_steps += 1
-        if sampled and record:
-            for i in rng:
-                c = cmds[i]
-                rows_append((t, ids[i], xs[i], ys[i], ths[i], c.v_mps, c.omega_radps, c.mode.name))
+            if keep_rows:         # the sample: the smallest distance of every pair, as the reference takes it
+                sd, sd2 = math.inf, math.inf
+                for i, j in pairs:
+                    dx, dy = xs[i] - xs[j], ys[i] - ys[j]
+                    if big:
+                        if hypot(dx, dy) <= sd + 1e-6:
+                            dn = float(np_hypot(dx, dy))
+                            if dn < sd:
+                                sd = dn
+                    else:
+                        d2 = dx * dx + dy * dy
+                        if d2 < sd2:
+                            sd2 = d2
+                dmin = sd if big else sqrt(sd2)
+        if keep_rows:
             res.separation.append((t, dmin))
         if progress is not None and step % progress_every == 0:
             progress(t, n_on)
-        # --- stop?
+        # --- stop? (the commands of a last step are not flown, so not counted against the bounds)
         if n_on == n:
             if all_on_since is None:
                 all_on_since = t
@@ -177,63 +246,48 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
             all_on_since = None
         if t >= t_max - 1e-9:
             break
-        # --- peer messages for the next step (built only if a law looks), then integrate eq. (1)
-        peers = _Peers((ids, xs[:], ys[:], ths[:], cmds[:]))
-        for i in rng:
-            c = cmds[i]
-            v, w = c.v_mps, c.omega_radps
-            if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
-                res.bound_violations += 1
-            # min(max(v, lo), hi) written out (same values, NaN included), a call cheaper
-            v = v_lo if v_lo > v else v
-            v = v_hi if v_hi < v else v
-            w = w_lo if w_lo > w else w
-            w = w_hi if w_hi < w else w
-            th = ths[i]
-            if abs(w) > 1e-9:
-                th2 = th + w * dt
-                xs[i] += v / w * (sin(th2) - sin(th))
-                ys[i] -= v / w * (cos(th2) - cos(th))
-                ths[i] = (th2 + pi) % two_pi - pi
+        res.bound_violations += out_of_bounds
+        # --- who is in view of whom next step (positions of this step, as ``sent`` carries them)
+        changed = False
+        for k in det_due.pop(step, ()):
+            i, j = pairs[k]
+            dx, dy = xs[i] - xs[j], ys[i] - ys[j]
+            d = sqrt(dx * dx + dy * dy)
+            q = int((d - det_far) / closure) if d > det_far else 0   # (NaN: in view)
+            is_near = q < 1
+            if is_near is not near[k]:
+                near[k] = is_near
+                changed = True
+            nxt = step + (_NEAR_STEPS if is_near else q)
+            lst = det_due.get(nxt)
+            if lst is None:
+                det_due[nxt] = [k]
             else:
-                xs[i] += v * dt * cos(th)
-                ys[i] += v * dt * sin(th)
-            vs[i] = v
+                lst.append(k)
+        if changed:
+            for lst in in_view:
+                lst.clear()
+            for k, (i, j) in enumerate(pairs):   # i < j, in order: every list stays in UAV order
+                if near[k]:
+                    in_view[i].append(j)
+                    in_view[j].append(i)
+            pick_views = [_picker(view) for view in in_view]
+        views = views_of[(step + 1) & 1]
+        if views is None or views[0] is not pick_views:
+            views = views_of[(step + 1) & 1] = (pick_views, [pick(sent) for pick in pick_views])
+        seen_by = views[1]
+        xs, xs2, ys, ys2, ths, ths2 = xs2, xs, ys2, ys, ths2, ths
         step += 1
     res.t_end_s = t
     res.steps = step + 1
     return res
 
 
-class _Peers(Sequence):
-    """The peer messages of one step, as a sequence of :class:`PeerState`, built on first use.
-
-    Most ticks no law looks at its peers (a loiter or the circle needs none), so the messages are
-    made only when one does; then once for every law of that step.
-    """
-
-    __slots__ = ("_src", "_list")
-
-    def __init__(self, src):
-        self._src = src
-        self._list = None
-
-    def _build(self) -> list[PeerState]:
-        if self._list is None:
-            if not self._src:
-                self._list = []
-            else:
-                ids, xs, ys, ths, cmds = self._src
-                self._list = [PeerState(ids[i], xs[i], ys[i], ths[i], c.mode, c.anchor_x_m, c.anchor_y_m, c.slot_rad)
-                              for i, c in enumerate(cmds)]
-        return self._list
-
-    def __iter__(self):
-        lst = self._list
-        return iter(lst if lst is not None else self._build())
-
-    def __len__(self):
-        return len(self._build())
-
-    def __getitem__(self, k):
-        return self._build()[k]
+def _picker(view: list[int]) -> Callable[[list], tuple]:
+    """``items -> tuple(items[j] for j in view)``, at C speed where it can be."""
+    if len(view) >= 2:
+        return itemgetter(*view)
+    if view:
+        j = view[0]
+        return lambda items: (items[j],)
+    return lambda items: ()
