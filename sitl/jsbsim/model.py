@@ -161,6 +161,12 @@ class AirframeModel:
         lat0, lon0 = f["ic/lat-geod-deg"], f["ic/long-gc-deg"]
         h0_ft, psi0_deg = f["ic/h-sl-ft"], f["ic/psi-true-deg"]
         self._yaw_hold = math.radians(psi0_deg)
+        # settled in the mean wind only: the reset below restores the body velocities against the wind of
+        # that instant, and a turbulent one (4 m/s at severity 3) left the aircraft near the stall, where
+        # it diverged within 0.1 s (fault campaign, gust seed 12); the turbulence starts at the reset
+        _, seed, wind_ne = self._wind
+        self._set_wind(0.0, seed, wind_ne)
+        f["atmosphere/turb-type"] = 0
         n = int(round(seconds / self.dt))
         self.step(n)
         self._yaw_hold = None
