@@ -9,7 +9,7 @@ import math
 import os
 from pathlib import Path
 
-from .params import ConfigError
+from .law.params import ConfigError
 
 
 def real(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, hi_open: bool = False,

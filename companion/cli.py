@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .params import ConfigError
+from .law.params import ConfigError
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .geometry import wrap_pi  # one angle convention project-wide: [-pi, pi)
+from .law.geometry import wrap_pi  # one angle convention project-wide: [-pi, pi)
 
 #: WGS84 semi-major axis (m) and first eccentricity squared
 WGS84_A_M = 6378137.0

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import Any, Iterable
 
-from .types import Command, OwnState, PeerState
+from .law.types import Command, OwnState, PeerState
 
 
 def _clean(v: Any) -> Any:

@@ -28,10 +28,10 @@ from .autopilot.link import AutopilotLink
 from .autopilot.setpoints import Periodic
 from .law import CoordinationLaw
 from .logs import CompanionLogs
-from .params import ConfigError
+from .law.params import ConfigError
 from .peers import PeerBus, PeerBusError, make_transport
 from .tick import TickMixin
-from .types import Command
+from .law.types import Command
 from .vehicle import VehicleConfig
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2

@@ -12,7 +12,7 @@ import signal
 import sys
 
 from .loop import EXIT_BAD_INPUT, Companion, Phase  # noqa: F401 - Companion and Phase are this module's API
-from .params import ConfigError
+from .law.params import ConfigError
 from .vehicle import load_vehicle_config
 
 # ----------------------------------------------------------------------------- CLI

@@ -23,7 +23,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .params import ConfigError, LawParams, Airframe, Circle, Coordination, check_keys, _number, _positive, _non_negative
+from .law.params import ConfigError, LawParams, Airframe, Circle, Coordination, check_keys, _number, _positive, _non_negative
 
 BUNDLED = {"paper_10uav": "paper_10uav.yaml"}
 
@@ -206,8 +206,8 @@ def dump_scenario_dict(name: str, params: LawParams, starts: list[UavStart], dt_
 def assumption1_conflicts(scenario: Scenario) -> list[tuple[int, int]]:
     """Pairs of UAV ids whose starts break the paper's Assumption 1: the squares of edge
     ``2 (R_l + r_uav)`` centred on each initial (right) loiter circle, one edge parallel to the
-    corridor, overlap (see companion/geometry.py)."""
-    from .geometry import assumption1_square, squares_overlap
+    corridor, overlap (see companion/law/geometry.py)."""
+    from .law.geometry import assumption1_square, squares_overlap
 
     p = scenario.params
     cx0, cy0 = p.circle.center_m

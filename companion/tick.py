@@ -10,7 +10,7 @@ from .autopilot.base import SEVERITY_WARNING, AutopilotState
 from .geo import enu_from_geodetic, geodetic_from_enu
 from .logs import own_row, peer_rows
 from .peers import PeerBusError
-from .types import OwnState
+from .law.types import OwnState
 
 #: the fallback circle is re-sent once its centre moved this fraction of R_l (at most once a second)
 REPOSITION_MOVE_FRACTION = 0.1

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .params import (Airframe, Circle, ConfigError, Coordination, LawParams, _number, _positive, check_keys)
+from .law.params import (Airframe, Circle, ConfigError, Coordination, LawParams, _number, _positive, check_keys)
 
 G_MPS2 = 9.80665
 

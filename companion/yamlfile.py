@@ -8,7 +8,7 @@ from typing import Any
 
 import yaml
 
-from .params import ConfigError
+from .law.params import ConfigError
 
 
 class _StrictLoader(yaml.SafeLoader):

@@ -45,7 +45,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from companion.params import ConfigError, LawParams
+from companion.law.params import ConfigError, LawParams
 from .campaign_results import _formatted, _print, plot, report, summarize_rows, write_csv  # noqa: F401
 from .campaign_spec import (COLUMNS, PARAM_DEFAULTS, RUN_DEFAULTS, Spec, capacity, law_params, make_cases,
                             make_spec)  # noqa: F401

@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 from typing import Any, Iterable
 
-from companion.params import ConfigError, LawParams
+from companion.law.params import ConfigError, LawParams
 from .campaign_spec import COLUMNS, capacity
 
 

@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from companion.params import ConfigError, LawParams, check_keys
+from companion.law.params import ConfigError, LawParams, check_keys
 
 
 STRATEGIES = ("paper",)

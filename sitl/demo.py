@@ -20,7 +20,7 @@ import argparse
 import math
 import sys
 
-from companion.params import ConfigError
+from companion.law.params import ConfigError
 from companion.scenario import load_scenario
 
 from .scaling import (AIRFRAME_TURN_FRACTION, auto_scale, coordination_dict, for_airframe,  # noqa: F401

@@ -120,7 +120,7 @@ class RunResult:
 
 
 def scenario_for(seed: int, n: int, fault: Fault, autopilot: str = "imitation"):
-    from companion.params import LawParams
+    from companion.law.params import LawParams
     from companion.scenario import parse_scenario
     from sitl.generate import random_starts
     base = BASE_ARDUPLANE if autopilot == "arduplane" else BASE

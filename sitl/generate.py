@@ -4,8 +4,8 @@ from __future__ import annotations
 import math
 import random
 
-from companion.geometry import assumption1_square, squares_overlap
-from companion.params import LawParams
+from companion.law.geometry import assumption1_square, squares_overlap
+from companion.law.params import LawParams
 from companion.scenario import Scenario, SimSettings, UavStart
 
 

@@ -20,7 +20,7 @@ from typing import Callable, Sequence
 
 from companion.law import CoordinationLaw
 from companion.scenario import Scenario
-from companion.types import Mode, OwnState, PeerState
+from companion.law.types import Mode, OwnState, PeerState
 
 
 #: steps a pair that can be in view stays listed before its distance is measured again

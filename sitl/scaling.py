@@ -8,7 +8,7 @@ import math
 from dataclasses import fields
 
 from companion.geo import geodetic_from_enu
-from companion.params import Coordination
+from companion.law.params import Coordination
 from companion.scenario import Scenario, parse_scenario
 
 #: scenarios whose v_min is below this are scaled so that v_c becomes TARGET_V_C

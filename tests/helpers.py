@@ -1,5 +1,5 @@
 """Small builders shared by the law's tests."""
-from companion.params import LawParams
+from companion.law.params import LawParams
 
 PAPER_AIRFRAME = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
 PAPER_CIRCLE = {"center_m": [0.0, 0.0], "radius_m": 1000.0}
@@ -15,7 +15,7 @@ def paper_params(**coordination) -> LawParams:
 import math
 
 from companion.law import CoordinationLaw
-from companion.types import Mode, OwnState, PeerState
+from companion.law.types import Mode, OwnState, PeerState
 
 
 def advance(x, y, th, v, w, dt):

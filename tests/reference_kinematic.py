@@ -18,7 +18,7 @@ from typing import Callable
 
 from companion.law import CoordinationLaw
 from companion.scenario import Scenario
-from companion.types import Mode, OwnState, PeerState
+from companion.law.types import Mode, OwnState, PeerState
 
 
 from sitl.kinematic import SimResult, Transition

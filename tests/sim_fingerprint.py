@@ -6,7 +6,7 @@ bit for bit against a reference recorded before the optimisation.
     python -m tests.sim_fingerprint --check      # today's runs against the recorded file, whatever law.py's hash
 
 ``--reference`` records with the unoptimised simulator (tests/reference_kinematic.py), the
-default with ``sitl.kinematic``. The file also keeps the hash of companion/law.py it was made with.
+default with ``sitl.kinematic``. The file also keeps the hash of companion/law/fsm.py it was made with.
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from companion.params import LawParams
+from companion.law.params import LawParams
 from companion.scenario import load_scenario
 from sitl.generate import make_scenario, random_starts
 from sitl.kinematic import simulate
@@ -54,7 +54,7 @@ def fingerprint(res) -> dict:
 
 def check() -> int:
     """Fingerprints of today's simulator and law against tests/data/sim_reference.json, with and
-    without recording, whether or not companion/law.py changed since it was recorded (a refactored
+    without recording, whether or not companion/law/fsm.py changed since it was recorded (a refactored
     law must still decide the same)."""
     ref = json.loads((Path(__file__).parent / "data" / "sim_reference.json").read_text())
     bad = 0
@@ -74,7 +74,7 @@ def main() -> int:
     if "--reference" in sys.argv[1:]:
         from tests.reference_kinematic import simulate as sim
     out = {name: fingerprint(sim(sc)) for name, sc in cases()}
-    out["_law_sha256"] = hashlib.sha256((Path(__file__).parents[1] / "companion" / "law.py").read_bytes()).hexdigest()
+    out["_law_sha256"] = hashlib.sha256((Path(__file__).parents[1] / "companion" / "law" / "fsm.py").read_bytes()).hexdigest()
     json.dump(out, sys.stdout, indent=1)
     sys.stdout.write("\n")
     return 0

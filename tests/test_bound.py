@@ -5,7 +5,7 @@ import random
 import numpy as np
 import pytest
 
-from companion.params import LawParams
+from companion.law.params import LawParams
 from sitl.bound import (WORDS, _to_circle, dubins_length, dubins_segments, shortest_to_circle, swarm_bound,
                         time_to_circle_s)
 from sitl.generate import make_scenario, random_starts

@@ -4,7 +4,7 @@ import math
 import pytest
 
 from companion.autopilot.link import parse_autopilot_uri
-from companion.params import ConfigError
+from companion.law.params import ConfigError
 from companion.autopilot.setpoints import (ATTITUDE_TYPE_MASK, Periodic, SpeedGate, bank_for_course_rate, clamp_bank,
                                  course_and_speed, right_loiter_centre, roll_of_quaternion, roll_quaternion)
 from companion.vehicle import parse_vehicle_config

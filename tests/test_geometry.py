@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from companion.geometry import (arrival_angle, assumption1_square, corridor_segment, dist_point_segment,
+from companion.law.geometry import (arrival_angle, assumption1_square, corridor_segment, dist_point_segment,
                                 in_arc_behind, leave_point, right_loiter_centre, squares_overlap, wrap_pi)
 from tests.helpers import paper_params
 

@@ -8,7 +8,7 @@ import math
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from companion.law import CoordinationLaw
-from companion.types import Mode, OwnState, PeerState
+from companion.law.types import Mode, OwnState, PeerState
 from sitl.generate import random_starts
 from tests.helpers import advance, paper_params
 

@@ -4,9 +4,9 @@ import math
 
 from hypothesis import given, settings, strategies as st
 
-from companion.law import CoordinationLaw, priority_key
+from companion.law.fsm import CoordinationLaw, priority_key
 from companion.scenario import parse_scenario
-from companion.types import Mode
+from companion.law.types import Mode
 from sitl.kinematic import simulate
 from tests.helpers import PAPER_AIRFRAME, PAPER_CIRCLE, fly, paper_params, peer
 

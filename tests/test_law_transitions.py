@@ -3,9 +3,9 @@ import math
 
 import pytest
 
-from companion.geometry import leave_point, right_loiter_centre, wrap_pi
+from companion.law.geometry import leave_point, right_loiter_centre, wrap_pi
 from companion.law import CoordinationLaw
-from companion.types import Mode, OwnState
+from companion.law.types import Mode, OwnState
 from tests.helpers import fly, paper_params, peer
 
 

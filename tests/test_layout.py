@@ -2,12 +2,12 @@
 
 - flight code (``companion/``) never imports the simulators (``sitl``); the CLI names sitl
   subcommands only as strings, loaded when asked for;
-- the pure law (law, geometry, params, types) imports no I/O, clock or autopilot library;
+- the pure law (every module of ``companion/law/``) imports no I/O, clock or autopilot library, and
+  nothing of ``companion`` outside ``companion/law/``;
 - imports point one way inside ``companion/``: the autopilot backends and the peer bus know
   nothing of each other, of the loop or of the field tools; the field tools never import the loop;
 - ``sitl/jsbsim/mavlink_face*`` never imports the server that drives it;
-- no module is much over 400 lines (``companion/law.py`` is split when it moves into the law/
-  package, after the law changes in flight on other branches land).
+- no module is much over 400 lines (``companion/law/fsm.py`` is the one exception, named below).
 """
 from __future__ import annotations
 
@@ -19,8 +19,9 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 MAX_LINES = 420
 #: modules allowed over MAX_LINES, with the reason (each one is a debt, not a precedent)
-OVERSIZE_OK = {"companion/law.py": "the FSM; split when it moves into companion/law/ (after the law branch lands)"}
-PURE_LAW = ("companion/law.py", "companion/geometry.py", "companion/params.py", "companion/types.py")
+OVERSIZE_OK = {"companion/law/fsm.py": "the five-state machine of the paper, one class whose states share their "
+                                        "memory; its geometry, parameters, types and the fast strategy are apart"}
+PURE_LAW = tuple(sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "companion" / "law").glob("*.py")))
 IMPURE = {"pymavlink", "mavsdk", "jsbsim", "socket", "time", "os", "asyncio", "threading", "subprocess", "random"}
 
 
@@ -67,8 +68,9 @@ def test_the_pure_law_imports_no_io_clock_or_autopilot_library():
     for rel in PURE_LAW:
         mods = {m.split(".")[0] for m in _imports(ROOT / rel)}
         assert not mods & IMPURE, f"{rel} imports {sorted(mods & IMPURE)}"
-        assert not any(m.startswith(("companion.autopilot", "companion.peers", "companion.field"))
-                       for m in _imports(ROOT / rel)), rel
+        outside = sorted(m for m in _imports(ROOT / rel) if m.startswith("companion") and
+                         not m.startswith("companion.law"))
+        assert not outside, f"{rel} imports {outside}: the law imports nothing of companion outside companion/law/"
 
 
 @pytest.mark.parametrize("package, forbidden", [

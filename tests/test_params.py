@@ -1,7 +1,7 @@
 """Parameters refuse what cannot fly, naming the field."""
 import pytest
 
-from companion.params import ConfigError, LawParams
+from companion.law.params import ConfigError, LawParams
 from tests.helpers import PAPER_AIRFRAME, PAPER_CIRCLE
 
 

@@ -11,7 +11,7 @@ from sitl.demo import swarm_dict
 from sitl.ports import free_port_block
 from companion.peers import PeerBus, make_transport
 from companion.scenario import parse_scenario
-from companion.types import Mode
+from companion.law.types import Mode
 from sitl.jsbsim.server import SitlServer
 from sitl.peer_radio import PeerRadio
 from tests.conftest import SMALL_DEMO

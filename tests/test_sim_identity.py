@@ -39,7 +39,7 @@ def test_optimised_simulator_matches_the_reference_bit_for_bit(name, scenario):
 
 def test_a_big_swarm_takes_the_numpy_distances_as_the_reference_does():
     """Past 40 UAVs both measure pairs with numpy's hypot: the same figures there too."""
-    from companion.params import LawParams
+    from companion.law.params import LawParams
     from sitl.generate import make_scenario, random_starts
     p = LawParams.from_dicts({"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1,
                               "r_uav_m": 1.5}, {"radius_m": 1000.0})
@@ -53,7 +53,7 @@ def test_a_big_swarm_takes_the_numpy_distances_as_the_reference_does():
 def test_a_pair_closer_than_the_safety_distance_is_counted_every_step():
     """The scheduled separation check must not skip steps below the safety distance: a swarm
     whose starts break Assumption 1 (two UAVs side by side, 6 m apart) counts the same steps."""
-    from companion.params import LawParams
+    from companion.law.params import LawParams
     from companion.scenario import UavStart
     from sitl.generate import make_scenario
     p = LawParams.from_dicts({"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1,
@@ -72,10 +72,10 @@ def test_the_recorded_reference_still_holds_for_the_law_it_was_recorded_on():
     change of the law's behaviour re-records it
     (python -m tests.sim_fingerprint --reference > tests/data/sim_reference.json)."""
     ref = json.loads((Path(__file__).parent / "data" / "sim_reference.json").read_text())
-    law = (Path(__file__).parents[1] / "companion" / "law.py").read_bytes()
+    law = (Path(__file__).parents[1] / "companion" / "law" / "fsm.py").read_bytes()
     import hashlib
     if hashlib.sha256(law).hexdigest() != ref.get("_law_sha256"):
-        pytest.skip("companion/law.py changed since the reference was recorded (the comparison with "
+        pytest.skip("companion/law/fsm.py changed since the reference was recorded (the comparison with "
                     "tests/reference_kinematic.py above still holds)")
     for name, scenario in CASES:
         assert fingerprint(simulate(scenario)) == ref[name], name

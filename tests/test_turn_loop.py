@@ -8,9 +8,9 @@ import math
 import pytest
 
 from companion.law import CoordinationLaw
-from companion.params import LawParams
+from companion.law.params import LawParams
 from companion.autopilot.setpoints import G_MPS2, TurnEfficiency, clamp_bank
-from companion.types import Mode, OwnState
+from companion.law.types import Mode, OwnState
 
 AIRFRAME = {"v_c_mps": 20.0, "v_min_mps": 16.0, "v_max_mps": 24.0, "omega_max_radps": 0.1, "r_uav_m": 3.0}
 CIRCLE = {"center_m": [0.0, 0.0], "radius_m": 1200.0}

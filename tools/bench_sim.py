@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.law import CoordinationLaw          # noqa: E402
 from companion.scenario import load_scenario       # noqa: E402
-from companion.types import Mode, OwnState, PeerState  # noqa: E402
+from companion.law.types import Mode, OwnState, PeerState  # noqa: E402
 from sitl.generate import make_scenario, random_starts  # noqa: E402
 from sitl.kinematic import simulate                 # noqa: E402
 

@@ -59,7 +59,7 @@ def main(argv=None) -> int:
         return 0 if all(r["ok"] for r in rows) else 1
     arduplane = None
     if a.autopilot == "arduplane":
-        from companion.params import ConfigError
+        from companion.law.params import ConfigError
         from sitl.ardupilot.launcher import resolve_binary
         try:
             arduplane = str(resolve_binary(a.arduplane))

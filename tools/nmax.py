@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from companion.params import LawParams  # noqa: E402
+from companion.law.params import LawParams  # noqa: E402
 from sitl.generate import make_scenario, ring_starts  # noqa: E402
 from sitl.kinematic import simulate  # noqa: E402
 

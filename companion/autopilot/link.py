@@ -33,7 +33,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink: MAVLink 2 framing
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from ..params import ConfigError  # noqa: E402
+from ..law.params import ConfigError  # noqa: E402
 
 COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1

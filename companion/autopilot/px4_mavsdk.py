@@ -20,7 +20,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.vehicle import Vehicle
 
-from ..geometry import wrap_pi
+from ..law.geometry import wrap_pi
 from .base import AutopilotInfo, AutopilotRefused, AutopilotState
 from .px4_setpoints import OBL_ACTIONS, is_offboard, lateral_accel_mirrored, px4_mode_name
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from ..geometry import wrap_pi
+from ..law.geometry import wrap_pi
 
 OFFBOARD_MAIN_MODE = 6
 PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",

@@ -24,10 +24,10 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from ..params import ConfigError
+from ..law.params import ConfigError
 from .autopilot_report import autopilot_flags, autopilot_line, autopilot_report
 from .replay import bad_record, params_from_log, read_jsonl
-from ..types import Mode
+from ..law.types import Mode
 
 G = 9.80665
 

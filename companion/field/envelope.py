@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..params import ConfigError, LawParams
+from ..law.params import ConfigError, LawParams
 
 G = 9.80665
 #: autopilot -> (roll-limit parameter, its default in degrees)

@@ -17,7 +17,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from ..params import ConfigError
+from ..law.params import ConfigError
 from .envelope import envelope
 from .preflight_px4 import PX4_PARAMS, check_px4, px4_param_value
 

@@ -16,8 +16,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from companion.params import LawParams
-from companion.types import Mode
+from companion.law.params import LawParams
+from companion.law.types import Mode
 
 HEADER = ("t", "id", "x", "y", "theta", "v", "omega", "state")
 STATES = [m.name for m in Mode]

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..law import CoordinationLaw
-from ..params import Airframe, Circle, ConfigError, Coordination, LawParams
-from ..types import Mode, OwnState, PeerState
+from ..law.params import Airframe, Circle, ConfigError, Coordination, LawParams
+from ..law.types import Mode, OwnState, PeerState
 
 NAN = float("nan")
 

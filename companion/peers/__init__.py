@@ -11,4 +11,4 @@ from .transports import (MemoryHub, MemoryTransport, RelayTransport, Transport, 
                          UdpMulticastTransport)  # noqa: F401
 from .uri import TransportSpec, make_transport, parse_transport_uri  # noqa: F401
 from .bus import PeerBus  # noqa: F401
-from companion.types import Mode  # noqa: F401  (the peers' FSM states, as the bus reports them)
+from companion.law.types import Mode  # noqa: F401  (the peers' FSM states, as the bus reports them)

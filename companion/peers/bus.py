@@ -31,7 +31,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 
 from pymavlink.dialects.v20 import ardupilotmega as _mav  # noqa: E402
 
-from companion.types import Mode, PeerState  # noqa: E402
+from companion.law.types import Mode, PeerState  # noqa: E402
 from .codec import (CANDIDATE_CONFIRM, COMPONENT_ID, GlobalPosition, MAX_SEQ_STEP, MSG_ID_DEBUG_FLOAT_ARRAY,
                     MSG_ID_GLOBAL_POSITION_INT, ORBIT_FORMAT_VERSION, ORBIT_NAME, OrbitMessage, PeerBusError,
                     PeerEvent, PeerRecord, PeerStats, Published, RESTART_GAP, SEQ_MODULO, SIGNING_WINDOW_S,

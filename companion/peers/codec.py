@@ -14,7 +14,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 
 from pymavlink.dialects.v20 import ardupilotmega as _mav  # noqa: E402
 
-from companion.types import Mode, PeerState  # noqa: E402
+from companion.law.types import Mode, PeerState  # noqa: E402
 
 
 # ----------------------------------------------------------------------------- wire constants

@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         return run_px4(args)
     if getattr(args, "autopilot", "imitation") != "arduplane":
         return imitation.run(args)
-    from companion.params import ConfigError
+    from companion.law.params import ConfigError
     from companion.scenario import load_scenario
 
     from .launcher import resolve_binary
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from companion.params import ConfigError
+    from companion.law.params import ConfigError
     parser = argparse.ArgumentParser(prog="orbit sitl", description=__doc__.splitlines()[0])
     add_arguments(parser)
     try:

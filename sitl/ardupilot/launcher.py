@@ -27,7 +27,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.params import ConfigError
+from companion.law.params import ConfigError
 
 ENV_VAR = "ORBIT_ARDUPLANE"
 #: instance numbers we choose from: ports 5760+10N (TCP) stay below 9002 (the JSON port of N=0)

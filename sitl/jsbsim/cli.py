@@ -94,7 +94,7 @@ def _err(text: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from companion.params import ConfigError
+    from companion.law.params import ConfigError
     from companion.scenario import load_scenario
 
     from .server import SitlError, SitlServer, WindSpec

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from companion.geo import enu_from_geodetic, geodetic_from_enu
-from companion.params import ConfigError
+from companion.law.params import ConfigError
 
 from .harness import GcsLink, Px4Instance, Px4Missing, find_px4
 

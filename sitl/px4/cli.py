@@ -13,7 +13,7 @@ import time
 
 
 def run(args: argparse.Namespace) -> int:
-    from companion.params import ConfigError
+    from companion.law.params import ConfigError
     from companion.scenario import load_scenario
 
     from .backend import Px4Backend

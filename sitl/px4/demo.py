@@ -19,7 +19,7 @@ import math
 import sys
 from pathlib import Path
 
-from companion.params import ConfigError
+from companion.law.params import ConfigError
 from companion.scenario import load_scenario
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2

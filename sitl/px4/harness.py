@@ -30,7 +30,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from companion.types import Mode  # noqa: E402
+from companion.law.types import Mode  # noqa: E402
 
 OFFBOARD_PORT_REMOTE, OFFBOARD_PORT_LOCAL, GCS_PORT_LOCAL = 14540, 14580, 18570
 GCS_SYSID = 255
