@@ -3,9 +3,10 @@ where every UAV flew (every recorded sample), so an optimised simulator or law c
 bit for bit against a reference recorded before the optimisation.
 
     python -m tests.sim_fingerprint --reference > tests/data/sim_reference.json   # re-record (on purpose)
+    python -m tests.sim_fingerprint --check      # today's runs against the recorded file, whatever law.py's hash
 
 ``--reference`` records with the unoptimised simulator (tests/reference_kinematic.py), the
-default with ``sitl.kinematic``. The file also keeps the hash of companion/law.py it was made with.
+default with ``sitl.kinematic``. The file also keeps the hash of companion/law/fsm.py it was made with.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from companion.params import LawParams
+from companion.law.params import LawParams
 from companion.scenario import load_scenario
 from sitl.generate import make_scenario, random_starts
 from sitl.kinematic import simulate
@@ -51,12 +52,29 @@ def fingerprint(res) -> dict:
     }
 
 
+def check() -> int:
+    """Fingerprints of today's simulator and law against tests/data/sim_reference.json, with and
+    without recording, whether or not companion/law/fsm.py changed since it was recorded (a refactored
+    law must still decide the same)."""
+    ref = json.loads((Path(__file__).parent / "data" / "sim_reference.json").read_text())
+    bad = 0
+    for name, sc in cases():
+        fp, bare = fingerprint(simulate(sc)), fingerprint(simulate(sc, record=False))
+        same = fp == ref[name] and all(bare[k] == ref[name][k] for k in ("transitions", "t_end_s", "steps", "min_sep",
+                                                                         "violation_steps", "bound_violations"))
+        print(f"{name}: {'same' if same else 'DIFFERENT'}")
+        bad += not same
+    return 1 if bad else 0
+
+
 def main() -> int:
+    if "--check" in sys.argv[1:]:
+        return check()
     sim = simulate
     if "--reference" in sys.argv[1:]:
         from tests.reference_kinematic import simulate as sim
     out = {name: fingerprint(sim(sc)) for name, sc in cases()}
-    out["_law_sha256"] = hashlib.sha256((Path(__file__).parents[1] / "companion" / "law.py").read_bytes()).hexdigest()
+    out["_law_sha256"] = hashlib.sha256((Path(__file__).parents[1] / "companion" / "law" / "fsm.py").read_bytes()).hexdigest()
     json.dump(out, sys.stdout, indent=1)
     sys.stdout.write("\n")
     return 0

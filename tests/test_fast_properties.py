@@ -7,7 +7,7 @@ import math
 
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from companion.params import LawParams
+from companion.law.params import LawParams
 from sitl.generate import make_scenario, random_starts, satisfies_assumption1
 from sitl.kinematic import simulate
 from tests.helpers import paper_params

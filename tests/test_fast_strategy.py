@@ -4,12 +4,12 @@ import math
 
 import pytest
 
-from companion.fast import FastLaw, left_leave_point, left_loiter_centre
+from companion.law.fast import FastLaw, left_leave_point, left_loiter_centre
 from companion.law import CoordinationLaw
-from companion.params import ConfigError, LawParams
-from companion.peerbus import decode_orbit, orbit_payload
+from companion.law.params import ConfigError, LawParams
+from companion.peers.codec import decode_orbit, orbit_payload
 from companion.scenario import UavStart
-from companion.types import Mode, OwnState
+from companion.law.types import Mode, OwnState
 from sitl.bound import swarm_bound
 from sitl.generate import make_scenario, satisfies_assumption1
 from sitl.kinematic import simulate

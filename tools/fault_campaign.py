@@ -2,11 +2,18 @@
 
     python tools/fault_campaign.py [--seeds 14] [--workers 2] [--speedup 8] [--out out/faults]
                                    [--kinds link_cut,stall] [--n 3]
+                                   [--autopilot imitation|arduplane [--arduplane PATH]]
 
 The matrix is sitl/faults.py's MATRIX (15 faults and sizes) x seeds; each run's fault time is drawn
 from the seed in 40..160 s of sim time. Writes faults.csv (one row a run), faults.png (minimum
 separation against the safety distance per fault; time to stop commanding; time to re-join) and
 prints a table per fault. Exit 0 when every run is ok.
+
+``--autopilot arduplane`` flies the faults on real ArduPlane SITL processes (binary from
+``--arduplane`` or ``$ORBIT_ARDUPLANE``; a missing one is one line on stderr, exit 2) with the
+small matrix ``MATRIX_ARDUPLANE`` (none, link cut 10 s, stall 6 s, kill -9 and restart, peer loss
+0.3); ``--seeds 2 --workers 1`` is enough there (each run is 3 ArduPlanes, their physics and 3
+companions).
 """
 from __future__ import annotations
 
@@ -15,17 +22,19 @@ import csv
 import random
 import sys
 import time
+import zlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sitl.faults import KINDS, MATRIX, Fault, run_one  # noqa: E402
+from sitl.faults import KINDS, MATRIX, MATRIX_ARDUPLANE, Fault, run_one  # noqa: E402
 
 
 def _job(args):
-    seed, kind, value, at_s, out, n, speedup = args
-    return run_one(seed, Fault(kind, value, at_s), out, n=n, speedup=speedup).row()
+    seed, kind, value, at_s, out, n, speedup, autopilot, arduplane = args
+    return run_one(seed, Fault(kind, value, at_s), out, n=n, speedup=speedup, autopilot=autopilot,
+                   arduplane=arduplane).row()
 
 
 def main(argv=None) -> int:
@@ -37,7 +46,27 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=3, help="UAVs per swarm")
     ap.add_argument("--kinds", default=",".join(KINDS), help="comma-separated fault kinds to run")
     ap.add_argument("--out", default="out/faults")
+    ap.add_argument("--autopilot", choices=("imitation", "arduplane"), default="imitation",
+                    help="imitation: the JSBSim SITL (default, MATRIX); arduplane: real ArduPlane SITL (MATRIX_ARDUPLANE)")
+    ap.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
+    ap.add_argument("--from-csv", default=None, metavar="CSV", help="fly nothing: print the table of a finished "
+                    "campaign's faults.csv (or faults.partial.csv) as Markdown, re-scored, and redraw faults.png beside it")
     a = ap.parse_args(argv)
+    if a.from_csv:
+        rows = read_rows(a.from_csv)
+        _table(rows, markdown=True)
+        _plot(rows, Path(a.from_csv).with_name("faults.png"))
+        return 0 if all(r["ok"] for r in rows) else 1
+    arduplane = None
+    if a.autopilot == "arduplane":
+        from companion.law.params import ConfigError
+        from sitl.ardupilot.launcher import resolve_binary
+        try:
+            arduplane = str(resolve_binary(a.arduplane))
+        except ConfigError as exc:
+            sys.stderr.write(f"fault_campaign: {exc}\n")
+            return 2
+    matrix = MATRIX_ARDUPLANE if a.autopilot == "arduplane" else MATRIX
     kinds = set(a.kinds.split(","))
     bad = kinds - set(KINDS)
     if bad:
@@ -46,10 +75,11 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        for kind, value in MATRIX:
+        for kind, value in matrix:
             if kind in kinds:
-                at_s = random.Random(seed * 1000 + hash(kind) % 997).uniform(40.0, 160.0)
-                jobs.append((seed, kind, value, round(at_s, 1), str(out / f"{kind}-{value:g}-s{seed}"), a.n, a.speedup))
+                at_s = random.Random(seed * 1000 + zlib.crc32(kind.encode()) % 997).uniform(40.0, 160.0)
+                jobs.append((seed, kind, value, round(at_s, 1), str(out / f"{kind}-{value:g}-s{seed}"), a.n, a.speedup,
+                             a.autopilot, arduplane))
     rows, t0 = [], time.monotonic()
     partial = open(out / "faults.partial.csv", "w", newline="")
     pw = None
@@ -79,17 +109,74 @@ def main(argv=None) -> int:
     return 0 if all(r["ok"] for r in rows) else 1
 
 
-def _table(rows):
+def read_rows(path) -> list[dict]:
+    """faults.csv rows with their types back, scored again by RunResult.ok (so a CSV written before
+    a change of the scoring gets today's verdict)."""
+    import dataclasses
+    from sitl.faults import RunResult
+    names = {f.name for f in dataclasses.fields(RunResult)}
+    return [_rescored(r, RunResult, names) for r in _read_csv(path)]
+
+
+def _rescored(r: dict, cls, names) -> dict:
+    kw = {k: v for k, v in r.items() if k in names}
+    kw["companions_died"] = [int(x) for x in str(kw.get("companions_died") or "").split()]
+    kw["error"] = kw.get("error") or ""
+    kw["speedup_achieved"] = kw.get("speedup_achieved") or 0.0
+    kw["a1_at_engage"] = {"True": True, "False": False}.get(str(kw.get("a1_at_engage")), None)
+    return cls(**kw).row()
+
+
+def _read_csv(path) -> list[dict]:
+    def num(x):
+        return None if x in ("", "None") else float(x)
+    out = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            r = dict(r)
+            for k in ("value", "at_s", "min_sep_m", "safety_distance_m", "stop_commanding_s", "rejoin_s", "wall_s",
+                      "t_all_on_s", "speedup_achieved"):
+                if k in r:
+                    r[k] = num(r[k])
+            for k in ("seed", "n", "stale_setpoints"):
+                r[k] = int(r[k])
+            for k in ("converged", "ok"):
+                r[k] = r[k] == "True"
+            if r.get("speedup_achieved") is None:
+                r.pop("speedup_achieved", None)
+            out.append(r)
+    return out
+
+
+def _table(rows, markdown: bool = False):
+    """Per fault and size: runs, ok, converged, minimum separation, the longest time commanding went
+    on after a cut or stall began (sim s), stale setpoints, re-join time median / max (sim s)."""
+    import statistics
     groups = {}
     for r in rows:
         groups.setdefault((r["kind"], r["value"]), []).append(r)
-    print(f"{'fault':<14}{'size':>6}{'runs':>6}{'ok':>5}{'conv':>6}{'min sep':>9}{'stop cmd':>10}{'stale':>7}{'rejoin':>8}")
+    cols = ("fault", "size", "runs", "ok", "conv", "min sep m", "stop cmd s", "stop cmd wall s", "stale",
+            "rejoin med s", "rejoin max s", "wall med s")
+    widths = (14, 6, 6, 5, 6, 10, 11, 16, 7, 13, 13, 11)
+    lines = []
     for (kind, value), g in sorted(groups.items()):
         stops = [r["stop_commanding_s"] for r in g if r["stop_commanding_s"] is not None]
+        stops_w = [r["stop_commanding_wall_s"] for r in g if r.get("stop_commanding_wall_s") is not None]
         rej = [r["rejoin_s"] for r in g if r["rejoin_s"] is not None]
-        print(f"{kind:<14}{value:>6g}{len(g):>6}{sum(r['ok'] for r in g):>5}{sum(r['converged'] for r in g):>6}"
-              f"{min(r['min_sep_m'] for r in g):>9.1f}{(max(stops) if stops else float('nan')):>10.2f}"
-              f"{sum(r['stale_setpoints'] for r in g):>7}{(max(rej) if rej else float('nan')):>8.1f}")
+        lines.append((kind, f"{value:g}", str(len(g)), str(sum(r["ok"] for r in g)), str(sum(r["converged"] for r in g)),
+                      f"{min(r['min_sep_m'] for r in g):.1f}", f"{max(stops):.2f}" if stops else "-",
+                      f"{max(stops_w):.3f}" if stops_w else "-",
+                      str(sum(r["stale_setpoints"] for r in g)), f"{statistics.median(rej):.1f}" if rej else "-",
+                      f"{max(rej):.1f}" if rej else "-", f"{statistics.median(r['wall_s'] for r in g):.0f}"))
+    if markdown:
+        print("| " + " | ".join(cols) + " |")
+        print("|" + "|".join("---" for _ in cols) + "|")
+        for ln in lines:
+            print("| " + " | ".join(ln) + " |")
+        return
+    print("".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(cols, widths))))
+    for ln in lines:
+        print("".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(ln, widths))))
 
 
 def _plot(rows, path):
@@ -101,7 +188,7 @@ def _plot(rows, path):
     for k, lab in enumerate(labels):
         g = [r for r in rows if (r["kind"], r["value"]) == lab]
         axes[0].scatter([k] * len(g), [r["min_sep_m"] for r in g], s=10)
-        axes[1].scatter([k] * len(g), [r["stop_commanding_s"] or 0.0 for r in g], s=10)
+        axes[1].scatter([k] * len(g), [r["stop_commanding_wall_s"] or 0.0 for r in g], s=10)
         axes[2].scatter([k] * len(g), [r["rejoin_s"] if r["rejoin_s"] is not None else float("nan") for r in g], s=10)
     s = rows[0]["safety_distance_m"]
     axes[0].axhline(s, color="r", lw=1, label=f"safety distance {s:g} m")
@@ -109,7 +196,8 @@ def _plot(rows, path):
     axes[0].legend()
     axes[1].axhline(1.0, color="r", lw=1, label="1 s")
     axes[1].legend()
-    for ax, title in zip(axes, ("minimum separation (m)", "commanding after the fault (s)", "fault end -> re-joined (s)")):
+    for ax, title in zip(axes, ("minimum separation (m)", "commanding after the fault began (wall s)",
+                                "fault end -> re-joined (sim s)")):
         ax.set_xticks(range(len(labels)))
         ax.set_xticklabels([f"{a} {b:g}" for a, b in labels], rotation=60, ha="right", fontsize=7)
         ax.set_title(title)

@@ -47,77 +47,39 @@ import threading
 import time
 from typing import Callable
 
-from mavsdk.asyncio import Autopilot as MavAutopilot
-from mavsdk.asyncio import Configuration, Mavsdk
-from mavsdk.asyncio.plugins.info import InfoAsync
-from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkMessage
-from mavsdk.asyncio.plugins.offboard import AccelerationNed, OffboardAsync, PositionNedYaw, VelocityNedYaw
-from mavsdk.asyncio.plugins.param import ParamAsync
-from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-from mavsdk.vehicle import Vehicle
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkMessage
+from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
 
 from ..geo import enu_from_geodetic
-from ..geometry import wrap_pi
 from .base import SEVERITY_INFO, AutopilotInfo, AutopilotRefused, AutopilotState
-from .px4_setpoints import (OBL_ACTIONS, CourseReference, is_offboard, lateral_accel_mirrored, mavsdk_uri,
-                            path_setpoint, px4_mode_name)
+from .px4_mavsdk import COMPANION_COMPONENT_ID, LOOKAHEAD_LOITER_RADII, AsyncioThread, Px4MavsdkSide
+from .px4_setpoints import CourseReference, mavsdk_uri, path_setpoint
+from .setpoints import bank_for_course_rate
 
-COMPANION_COMPONENT_ID = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
-#: no fresh command for this long (wall s) while MAVSDK streams in OFFBOARD: Offboard.stop() (HOLD)
-STALL_S = 1.5
-#: GLOBAL_POSITION_INT and LOCAL_POSITION_NED are asked at this rate (Hz of autopilot time): twice the
-#: guidance rate, so every tick has a fresh sample; PX4's onboard link sends ~50 Hz by default, more
-#: than a Python subscriber needs
-TELEMETRY_RATE_HZ = 20.0
-#: PX4 1.15's fixed-wing position controller turns a POSITION setpoint into a LOITER about it (right-hand,
-#: NAV_LOITER_RAD) when the aircraft is within 2 x max(acceptance, loiter radius) of it and the height
-#: error exceeds 2 x FW_CLMBOUT_DIFF ("achieve altitude via loiter"): the point is therefore placed this
-#: many loiter radii ahead on the same line (the line, hence the path followed, is unchanged)
-LOOKAHEAD_LOITER_RADII = 3.0
 SETPOINT_LOG_PERIOD_S = 5.0
 #: Offboard.start() attempts when MAVSDK itself reports NO_SETPOINT_SET (see request_guided)
 START_ATTEMPTS = 3
 #: LOCAL_POSITION_NED older than this (wall s) is not used for a setpoint
 NED_MAX_AGE_S = 0.3
-PARAMS_FLOAT = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_AIRSPD_TRIM", "COM_OF_LOSS_T", "NAV_LOITER_RAD",
-                "FW_CLMBOUT_DIFF", "NAV_ACC_RAD")
-PARAMS_INT = ("COM_OBL_RC_ACT", "COM_RCL_EXCEPT")
-PARAMS_REQUIRED = ("FW_R_LIM", "COM_OF_LOSS_T", "FW_AIRSPD_TRIM")
+#: setpoints streamed before OFFBOARD may be requested (PX4 wants a stream before the switch)
+STREAM_BEFORE_REQUEST = 10
 
 
-class _Origin:
-    __slots__ = ("lat_deg", "lon_deg", "alt_m")
+class PX4Autopilot(Px4MavsdkSide):
+    """The PX4 backend. ``log(event, reason, **extra)`` receives the backend's decisions.
 
-    def __init__(self, lat_deg: float, lon_deg: float, alt_m: float):
-        self.lat_deg, self.lon_deg, self.alt_m = lat_deg, lon_deg, alt_m
+    Polled by the companion's loop like the ArduPlane backend: :meth:`start_connect` finds and
+    checks PX4 in the MAVSDK thread; :meth:`poll` returns ``("ready", info)`` once that is done and
+    ``("state", AutopilotState)`` for the newest position; ``phase`` is ``connecting``, ``ready`` or
+    ``refused`` (``refusal`` says why). :meth:`connect` is the blocking form (tests, tools)."""
 
-
-class _Loop:
-    """An asyncio event loop in a daemon thread; ``call(coro, timeout)`` from any thread."""
-
-    def __init__(self):
-        self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=self._run, name="mavsdk-asyncio", daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        asyncio.set_event_loop(self.loop)
-        self.loop.run_forever()
-
-    def submit(self, coro) -> "asyncio.Future":
-        return asyncio.run_coroutine_threadsafe(coro, self.loop)
-
-    def call(self, coro, timeout_s: float):
-        return self.submit(coro).result(timeout_s)
-
-    def stop(self) -> None:
-        if self.loop.is_running():
-            self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(5.0)
-
-
-class PX4Autopilot:
-    """The PX4 backend. ``log(event, reason, **extra)`` receives the backend's decisions."""
+    kind = "px4"
+    guided_mode = "OFFBOARD"
+    switch_to = None
+    #: PX4 leaves OFFBOARD by itself COM_OF_LOSS_T after the last setpoint; its mode says so
+    override_lapse_s = None
+    #: no guided fallback point to keep: COM_OBL_RC_ACT decides
+    fallback_lookahead_s = None
 
     def __init__(self, uri: str, sysid: int, *, mirror_lateral_accel: bool | None = None,
                  log: Callable[..., None] | None = None, clock: Callable[[], float] = time.monotonic):
@@ -128,7 +90,7 @@ class PX4Autopilot:
         self.log = log or (lambda *a, **k: None)
         self.clock = clock
         self.info: AutopilotInfo | None = None
-        self._loop = _Loop()
+        self._loop = AsyncioThread()
         self._states: "queue.Queue[AutopilotState]" = queue.Queue(maxsize=1000)
         self._lock = threading.Lock()
         self._custom_mode: int | None = None
@@ -152,8 +114,50 @@ class PX4Autopilot:
         self.stall_stops = 0
         self._mavsdk = self._system = None
         self._offboard = self._telemetry = self._direct = None
+        self.phase = "connecting"
+        self.refusal: str | None = None
+        self.rejected: dict[str, int] = {}
+        self.batch_size = 0
+        self.streamed = 0
+        self._connecting = None
+        self._hb_wall: float | None = None
+        self._has_state = threading.Event()
 
     # ------------------------------------------------------------------ connect
+    def start_connect(self, timeout_s: float) -> None:
+        """Connect in the MAVSDK thread; :meth:`poll` reports the outcome."""
+        self._connecting = self._loop.submit(self._connect(timeout_s))
+
+    def _connected(self) -> list:
+        fut = self._connecting
+        if fut is None or not fut.done():
+            return []
+        self._connecting = None
+        try:
+            self.info = fut.result()
+        except AutopilotRefused as exc:
+            self.phase, self.refusal = "refused", str(exc)
+            return []
+        except Exception as exc:  # noqa: BLE001 - any MAVSDK failure is a refusal with its reason
+            self.phase, self.refusal = "refused", f"MAVSDK on {self.uri}: {exc!r}"
+            return []
+        info = self.info
+        self.phase = "ready"
+        with self._lock:
+            if self._hb_wall is None:
+                self._hb_wall = self.clock()    # connect saw its heartbeat: silence is counted from now
+        self.log("ready", f"{info.firmware}: {info.fallback}",
+                 roll_limit_deg=round(math.degrees(info.roll_limit_rad), 1), airspeed_trim_mps=info.airspeed_trim_mps,
+                 speed_commandable=info.speed_commandable, lateral_accel_mirrored=self.mirrored, params=info.params)
+        obl = int(info.params.get("COM_OBL_RC_ACT", -1))
+        if obl in (0, 1, 2):
+            # measured on 1.15.4 SIH: a killed companion left the plane in POSCTL (straight on, no RC)
+            why = (f"COM_OBL_RC_ACT={obl}: after offboard loss PX4 goes to a manual-class mode (without RC "
+                   "the plane flies straight on); set 5 (Hold: loiter) or 3 (Return)")
+            self.log("warning", why)
+            self.status_text(f"ORB{self.sysid}: warning: " + why[:36], 4)
+        return [("ready", info)]
+
     def connect(self, timeout_s: float = 60.0) -> AutopilotInfo:
         try:
             self.info = self._loop.call(self._connect(timeout_s), timeout_s + 30.0)
@@ -163,160 +167,68 @@ class PX4Autopilot:
             raise AutopilotRefused(f"MAVSDK on {self.uri}: {exc!r}") from None
         return self.info
 
-    async def _connect(self, timeout_s: float) -> AutopilotInfo:
-        self._mavsdk = Mavsdk(Configuration.create_manual(self.sysid, COMPANION_COMPONENT_ID, True))
-        await self._mavsdk.add_any_connection(self.uri)
-        end = time.monotonic() + timeout_s
-        system = None
-        while system is None and time.monotonic() < end:
-            s = await self._mavsdk.first_autopilot(min(2.0, max(0.1, end - time.monotonic())))
-            if s is None:
-                continue
-            for cand in await self._mavsdk.get_systems():
-                if await cand.get_system_id() == self.sysid and await cand.has_autopilot():
-                    system = cand
-                    break
-            else:
-                await asyncio.sleep(0.5)
-        if system is None:
-            raise AutopilotRefused(f"no autopilot with sysid {self.sysid} on {self.uri} in {timeout_s:g} s")
-        ap, veh = await system.autopilot_type(), await system.vehicle_type()
-        if ap != MavAutopilot.PX4:
-            raise AutopilotRefused(f"autopilot firmware is {ap.name}, not PX4")
-        if veh != Vehicle.FIXED_WING:
-            raise AutopilotRefused(f"vehicle is {veh.name}, not a fixed-wing")
-        self._system = system
-        self._telemetry = TelemetryAsync(system)
-        self._offboard = OffboardAsync(system)
-        self._direct = MavlinkDirectAsync(system)
-        for set_rate in (self._telemetry.set_rate_position, self._telemetry.set_rate_position_velocity_ned):
-            try:
-                await set_rate(TELEMETRY_RATE_HZ)
-            except Exception:  # noqa: BLE001 - the default (faster) rate also works
-                pass
-        try:
-            o = await asyncio.wait_for(self._telemetry.get_gps_global_origin(), 10.0)
-            if all(math.isfinite(x) for x in (o.latitude_deg, o.longitude_deg, o.altitude_m)):
-                self._origin = _Origin(o.latitude_deg, o.longitude_deg, o.altitude_m)
-        except Exception:  # noqa: BLE001 - then LOCAL_POSITION_NED (checked fresh) gives the point
-            self._origin = None
-        param = ParamAsync(system)
-        values: dict[str, float] = {}
-        for name in PARAMS_FLOAT + PARAMS_INT:
-            for _ in range(3 if name in PARAMS_REQUIRED else 1):
+    # ------------------------------------------------------------------ the companion loop's side
+    def wait(self, timeout_s: float) -> None:
+        self._has_state.wait(timeout_s)
+
+    def poll(self, now: float, stale: bool = False) -> list:  # noqa: ARG002
+        """``("ready", info)`` once connected, then the newest state; ``stale``: we stalled, drop them."""
+        out = self._connected() if self.phase == "connecting" else []
+        self._has_state.clear()
+        if stale:
+            n = 0
+            while True:
                 try:
-                    values[name] = float(await (param.get_param_float(name) if name in PARAMS_FLOAT
-                                                else param.get_param_int(name)))
+                    self._states.get_nowait()
+                    n += 1
+                except queue.Empty:
                     break
-                except Exception:  # noqa: BLE001 - retried, then reported missing
-                    await asyncio.sleep(0.3)
-        missing = [n for n in PARAMS_REQUIRED if n not in values]
-        if missing:
-            raise AutopilotRefused("no value for PX4 parameter " + ", ".join(missing))
-        version = (0, 0, 0)
-        try:
-            v = await InfoAsync(system).get_version()
-            version = (v.flight_sw_major, v.flight_sw_minor, v.flight_sw_patch)
-        except Exception:  # noqa: BLE001 - unknown version: assume the measured one (mirrored)
-            version = (1, 15, 4)
-        self.mirrored = lateral_accel_mirrored(version) if self.mirror_override is None else self.mirror_override
-        self.lookahead_m = LOOKAHEAD_LOITER_RADII * max(abs(values.get("NAV_LOITER_RAD", 80.0)),
-                                                        values.get("NAV_ACC_RAD", 10.0), 10.0)
-        obl = int(values.get("COM_OBL_RC_ACT", 0))
-        loss_t = values["COM_OF_LOSS_T"]
-        watchers = [self._watch_position(), self._watch_heartbeat(), self._watch_in_air(), self._watchdog()]
-        if self._origin is None:
-            watchers.append(self._watch_ned())
-        for coro in watchers:
-            self._tasks.append(asyncio.ensure_future(coro))
-        return AutopilotInfo(
-            firmware="PX4 %d.%d.%d" % version, autopilot="px4", sysid=self.sysid, guided_mode="OFFBOARD",
-            roll_limit_rad=math.radians(values["FW_R_LIM"]), airspeed_min_mps=values.get("FW_AIRSPD_MIN"),
-            airspeed_max_mps=values.get("FW_AIRSPD_MAX"), airspeed_trim_mps=values["FW_AIRSPD_TRIM"],
-            speed_commandable=False, setpoint_timeout_s=loss_t,
-            fallback=(f"leaves OFFBOARD {loss_t:g} s after the last setpoint (COM_OF_LOSS_T), then "
-                      f"COM_OBL_RC_ACT={obl} ({OBL_ACTIONS.get(obl, '?')}; without RC PX4 degrades it to Hold/Return)"),
-            loiter_radius_m=values.get("NAV_LOITER_RAD"), params=values)
+            self.batch_size = n
+            if n:
+                self.rejected["stale"] = self.rejected.get("stale", 0) + n
+            return out
+        st = self.next_state(0.0) if self.phase == "ready" else None
+        if st is not None:
+            out.append(("state", st))
+        return out
 
-    # ------------------------------------------------------------------ telemetry (MAVSDK thread)
-    async def _watch_position(self) -> None:
-        async for m in self._direct.subscribe_message("GLOBAL_POSITION_INT"):
-            try:
-                self._on_position(m)
-            except Exception:  # noqa: BLE001 - a malformed message never stops the stream
-                continue
+    def timers(self, now: float) -> None:
+        """Nothing: MAVSDK sends our HEARTBEAT and re-sends the offboard setpoint itself."""
 
-    def _on_position(self, m) -> None:
-        if m.system_id != self.sysid or m.component_id != 1:
-            return
-        f = json.loads(m.fields_json)
-        t_s = f["time_boot_ms"] / 1000.0
-        lat, lon = f["lat"] / 1e7, f["lon"] / 1e7
-        if not (-90 <= lat <= 90 and -180 <= lon <= 180) or (f["lat"] == 0 and f["lon"] == 0):
-            return
-        hdg = f.get("hdg", 65535)
+    def heartbeat_silent(self, now: float) -> bool:
         with self._lock:
-            mode = self._custom_mode
-            st = AutopilotState(
-                t_s=t_s, lat_deg=lat, lon_deg=lon, alt_msl_m=f["alt"] / 1000.0, rel_alt_m=f["relative_alt"] / 1000.0,
-                vn_mps=f["vx"] / 100.0, ve_mps=f["vy"] / 100.0, vd_mps=f["vz"] / 100.0,
-                heading_rad=None if hdg == 65535 else wrap_pi(math.pi / 2 - math.radians(hdg / 100.0)),
-                armed=self._armed, in_air=self._in_air, mode="?" if mode is None else px4_mode_name(mode),
-                guided=mode is not None and is_offboard(mode), wall_s=self.clock())
-        try:
-            self._states.put_nowait(st)
-        except queue.Full:
-            pass
+            hb = self._hb_wall
+        return hb is None or now - hb > 3.0
 
-    async def _watch_heartbeat(self) -> None:
-        async for m in self._direct.subscribe_message("HEARTBEAT"):
-            try:
-                if m.system_id != self.sysid or m.component_id != 1:
-                    continue
-                f = json.loads(m.fields_json)
-                with self._lock:
-                    self._custom_mode = int(f["custom_mode"])
-                    self._armed = bool(int(f["base_mode"]) & 128)
-                    if not is_offboard(self._custom_mode):
-                        self._streaming_offboard = False
-            except Exception:  # noqa: BLE001
-                continue
+    def tick_ready(self) -> bool:
+        return True
 
-    async def _watch_in_air(self) -> None:
-        async for v in self._telemetry.subscribe_in_air():
-            self._in_air = bool(v)
+    def airborne_problem(self, st: AutopilotState) -> str | None:
+        if not st.armed:
+            return "autopilot disarmed"
+        if not st.in_air:
+            return "PX4 reports landed, not in the air"
+        return None
 
-    async def _watch_ned(self) -> None:
-        async for pv in self._telemetry.subscribe_position_velocity_ned():
-            p = pv.position
-            if all(math.isfinite(x) for x in (p.north_m, p.east_m, p.down_m)):
-                self._ned = (p.north_m, p.east_m, p.down_m)
-                self._ned_wall = self.clock()
+    def request_problem(self, st: AutopilotState) -> str | None:  # noqa: ARG002
+        """PX4 switches to OFFBOARD only onto a running setpoint stream."""
+        if self.streamed < STREAM_BEFORE_REQUEST:
+            return f"streaming setpoints first ({self.streamed}/{STREAM_BEFORE_REQUEST})"
+        return None
 
-    async def _watchdog(self) -> None:
-        while True:
-            await asyncio.sleep(0.1)
-            if self._stop_pending_wall is not None and self._quiet:
-                try:
-                    active = await self._offboard.is_active()
-                except Exception:  # noqa: BLE001
-                    active = True
-                if not active:
-                    self.log("stream_stopped", f"MAVSDK's setpoint stream ended "
-                                               f"{self.clock() - self._stop_pending_wall:.2f} s after stop_commanding")
-                    self._stop_pending_wall = None
-            with self._lock:
-                live = self._streaming_offboard and self._custom_mode is not None and is_offboard(self._custom_mode)
-                last = self._last_cmd_wall
-            if live and last is not None and self.clock() - last > STALL_S:
-                self._streaming_offboard = False
-                self.stall_stops += 1
-                self.log("stall_stop", f"no fresh command for {STALL_S:g} s in OFFBOARD: Offboard.stop() (HOLD) so "
-                                       "MAVSDK does not keep re-sending a stale setpoint")
-                try:
-                    await self._offboard.stop()
-                except Exception:  # noqa: BLE001
-                    pass
+    def engaged(self, alt_m: float) -> None:
+        """Nothing to send: the next command carries the altitude (z)."""
+
+    def disengaged(self, operator_left: bool) -> None:
+        if operator_left:
+            self.stop_commanding("left OFFBOARD: setpoint stream stopped, OFFBOARD never re-requested")
+
+    def release(self) -> None:
+        """Nothing was changed on PX4 that needs restoring."""
+
+    def stats(self) -> dict:
+        return {"setpoints_sent": self.setpoints_sent, "send_errors": self.send_errors,
+                "stall_stops": self.stall_stops, "intake_rejections": dict(self.rejected)}
 
     # ------------------------------------------------------------------ facade
     def next_state(self, timeout_s: float) -> AutopilotState | None:
@@ -376,21 +288,27 @@ class PX4Autopilot:
 
     def standby(self, state: AutopilotState, alt_m: float) -> None:
         """Straight on along the measured course at the mission altitude: the stream OFFBOARD needs."""
+        if self._quiet:
+            return
         self.course_ref.reset()
         self._send_setpoint(state, state.course_rad, 0.0, alt_m)
+        self.streamed += 1
 
-    def command(self, state: AutopilotState, v_mps: float, omega_radps: float, alt_m: float) -> None:
+    def command(self, state: AutopilotState, v_mps: float, omega_radps: float, alt_m: float) -> float:
+        """The path setpoint for ``omega`` (``v`` is not flown: FW_AIRSPD_TRIM). Returns the bank a
+        coordinated turn at ``omega`` needs (logged only: PX4 chooses its own bank)."""
         theta_ref = self.course_ref.update(state.t_s, state.course_rad, omega_radps)
         self._send_setpoint(state, theta_ref, omega_radps, alt_m)
+        return bank_for_course_rate(state.ground_speed_mps, omega_radps)
 
-    def request_guided(self) -> bool:
+    def request_guided(self, on_result: Callable[[bool, str], None] | None = None) -> bool:
         """MAVSDK ``Offboard.start()``: sends the current setpoint and switches to OFFBOARD.
 
         Until the vehicle is in OFFBOARD, MAVSDK ends its re-sending at each of PX4's heartbeats and the
         next setpoint restarts it, so a ``start()`` that falls between the two is refused with
         NO_SETPOINT_SET although setpoints flow (seen on a loaded machine): the last setpoint is set
         again just before ``start()``, and that local refusal (not PX4's) is retried up to
-        :data:`START_ATTEMPTS` times."""
+        :data:`START_ATTEMPTS` times. ``on_result(ok, why)`` says how it ended."""
         sp = self._last_setpoint
 
         async def _start():
@@ -398,17 +316,21 @@ class PX4Autopilot:
                 await self._offboard.set_position_velocity_acceleration_ned(*sp)
             await self._offboard.start()
 
+        ok, why = False, "Offboard.start(): not attempted"
         for attempt in range(1, START_ATTEMPTS + 1):
             try:
                 self._loop.call(_start(), 10.0)
-                return True
+                ok, why = True, "Offboard.start(): accepted"
+                break
             except Exception as exc:  # noqa: BLE001 - refused: reported, never retried by the caller
                 if "NO_SETPOINT_SET" in str(exc) and sp is not None and attempt < START_ATTEMPTS:
                     self.log("engage_retry", f"Offboard.start(): {exc} (attempt {attempt}): setpoint set again")
                     continue
-                self.log("engage_refused", f"Offboard.start(): {exc}")
-                return False
-        return False
+                ok, why = False, f"Offboard.start(): {exc}"
+                break
+        if on_result is not None:
+            on_result(ok, why)
+        return ok
 
     def set_fallback_loiter(self, centre_lat_deg: float, centre_lon_deg: float, radius_m: float, ccw: bool,
                             alt_m: float) -> None:
@@ -465,3 +387,4 @@ class PX4Autopilot:
         except Exception:  # noqa: BLE001
             pass
         self._loop.stop()
+

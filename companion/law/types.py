@@ -1,4 +1,6 @@
-"""The law's inputs and outputs. Plain frozen dataclasses; SI units; circle-centred East-North frame.
+"""The law's inputs and outputs. Plain slotted dataclasses, used as values (not frozen: a frozen
+dataclass costs five times as much to make, and the simulator makes millions); SI units;
+circle-centred East-North frame.
 
 The frame: metres East (``x``) and North (``y``) of the objective circle's centre; headings are
 math angles, radians counter-clockwise from East. MAVLink's NED / yaw-from-North is converted at
@@ -20,7 +22,7 @@ class Mode(enum.IntEnum):
     ON_CIRCLE = 4
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class OwnState:
     """What the law needs of its own aircraft. ``theta_rad`` is the ground course (see README)."""
 
@@ -30,7 +32,7 @@ class OwnState:
     v_mps: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class PeerState:
     """What the law needs of a peer: exactly the content of the peer message (see companion.peerbus).
 
@@ -60,7 +62,7 @@ class PeerState:
     v_mps: float = float("nan")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Command:
     """The law's output for one tick."""
 
