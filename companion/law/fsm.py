@@ -113,7 +113,7 @@ def visible(own_x_m: float, own_y_m: float, peers: Iterable[PeerState], range_m:
 class CoordinationLaw:
     """One UAV's instance of the law. Create one per UAV; call :meth:`update` every guidance tick.
 
-    ``coordination.strategy: fast`` makes the instance a :class:`companion.fast.FastLaw` (the hook:
+    ``coordination.strategy: fast`` makes the instance a :class:`companion.law.fast.FastLaw` (the hook:
     this class's decisions, the ``paper`` strategy, are untouched by it)."""
 
     def __new__(cls, uav_id: int, params: LawParams):

@@ -192,7 +192,7 @@ class Coordination:
     #: rate between omega_nom and omega_max is authority left to correct what a real airframe
     #: really flies (1.0 = the paper's ideal kinematics, no authority left)
     nominal_turn_fraction: float = 0.8
-    #: ``paper`` (the paper's law, the default) or ``fast`` (companion/fast.py: the shorter start
+    #: ``paper`` (the paper's law, the default) or ``fast`` (companion/law/fast.py: the shorter start
     #: turn, following on a shared corridor, speed chosen to meet a free slot; README "The law")
     strategy: str = "paper"
     #: ``fast`` only: loiters and the final arc (radius R_l) are flown at the speed that turns at
