@@ -201,6 +201,12 @@ def _print(s: dict, out: Path) -> None:
             f"command-bound violations in {s['runs_with_bound_violations']} runs")
     c.print(f"time all on circle / bound: median {f(s['ratio_median'])}, p90 {f(s['ratio_p90'])}, "
             f"max {f(s['ratio_max'])}, min {f(s['ratio_min'])} ({s['runs_faster_than_bound']} below 1)")
+    by = s.get("by_strategy") or {}
+    for name in sorted(by) if len(by) > 1 else []:
+        b = by[name]
+        c.print(f"  {name}: {b['ok']}/{b['runs']} ok, {b['deadlocks']} deadlocks, {b['runs_below_safety_distance']} "
+                f"below s (min ratio {f(b['min_separation_over_safety_min'])}); ratio median "
+                f"{f(b['ratio_median'])}, p90 {f(b['ratio_p90'])}, max {f(b['ratio_max'])}")
     for d in s.get("nmax") or []:
         c.print(f"N_max (ring of starts, paper airframe) at c = {d['c']:g}: {d['n_max']} (capacity {d['n_cap']})")
     c.print(("[green]all runs ok[/]" if s["ok"] == s["runs"] else "[red]NOT all runs ok[/]") + f"   outputs: {out}/")
