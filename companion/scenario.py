@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from .law.params import ConfigError, LawParams, Airframe, Circle, Coordination, check_keys, _number, _positive, _non_negative
+from .law.geometry import right_loiter_centre
 
 BUNDLED = {"paper_10uav": "paper_10uav.yaml"}
 
@@ -244,6 +245,15 @@ def check_starts(scenario: Scenario, field: str = "uavs") -> list[str]:
                           f"(edge 2 (R_l + r_uav) = {2 * (scenario.params.r_l_m + scenario.params.airframe.r_uav_m):.0f} m "
                           "about each initial loiter circle) overlap", "move the starts apart")
     warnings = []
+    p = scenario.params
+    centres = [(u.id, right_loiter_centre(u.x_m, u.y_m, u.theta_rad, p.r_l_m)) for u in scenario.uavs]
+    near = [(a, b, math.dist(ca, cb) - 2.0 * p.r_l_m) for i, (a, ca) in enumerate(centres)
+            for b, cb in centres[i + 1:] if math.dist(ca, cb) - 2.0 * p.r_l_m < p.safety_distance_m]
+    if near:
+        a, b, gap = min(near, key=lambda t: t[2])
+        warnings.append(f"the initial loiter circles of UAVs {a} and {b} are {gap:.1f} m apart, under the safety "
+                        f"distance {p.safety_distance_m:g} m ({len(near)} pair(s)): Assumption 1 allows it, but two "
+                        "UAVs loitering side by side may come that close before the law decides anything")
     n, n_max = len(scenario.uavs), clearance_n_max(scenario.params)
     if n > n_max:
         warnings.append(f"{n} UAVs is more than the clearance rule's estimate N_max ~ {n_max} for this circle "

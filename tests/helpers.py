@@ -56,3 +56,14 @@ def wait_until(pred, timeout_s=5.0):
             return True
         time.sleep(0.005)
     return pred()
+
+
+def loiters_gap_m(starts, p) -> float:
+    """The smallest distance between two initial loiter circles. The paper's Assumption 1 (squares of
+    edge 2 (R_l + r_uav)) keeps them only 2 r_uav apart, so two UAVs loitering side by side may come
+    within the safety distance before the law has decided anything (seed 457275, N = 4 at s = 30 m:
+    circles 26 m apart, 29.4 m between the UAVs at t = 22.5 s); the separation claim is for starts
+    whose loiters are at least s apart."""
+    from companion.law.geometry import right_loiter_centre
+    c = [right_loiter_centre(u.x_m, u.y_m, u.theta_rad, p.r_l_m) for u in starts]
+    return min((math.dist(a, b) - 2.0 * p.r_l_m for i, a in enumerate(c) for b in c[i + 1:]), default=math.inf)

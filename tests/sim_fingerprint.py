@@ -6,7 +6,7 @@ bit for bit against a reference recorded before the optimisation.
     python -m tests.sim_fingerprint --check      # today's runs against the recorded file, whatever law.py's hash
 
 ``--reference`` records with the unoptimised simulator (tests/reference_kinematic.py), the
-default with ``sitl.kinematic``. The file also keeps the hash of companion/law/fsm.py it was made with.
+default with ``sitl.kinematic``. The file also keeps the hash of the law (companion/law/) it was made with.
 """
 from __future__ import annotations
 
@@ -20,6 +20,14 @@ from companion.scenario import load_scenario
 from sitl.generate import make_scenario, random_starts
 from sitl.kinematic import simulate
 
+
+
+def law_sha256() -> str:
+    """The hash of the whole pure law (every module of companion/law/, in name order)."""
+    h = hashlib.sha256()
+    for f in sorted((Path(__file__).parents[1] / "companion" / "law").glob("*.py")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
 
 def cases():
     """(name, scenario) pairs: the paper scenario and a few random swarms with other parameters."""
@@ -74,7 +82,7 @@ def main() -> int:
     if "--reference" in sys.argv[1:]:
         from tests.reference_kinematic import simulate as sim
     out = {name: fingerprint(sim(sc)) for name, sc in cases()}
-    out["_law_sha256"] = hashlib.sha256((Path(__file__).parents[1] / "companion" / "law" / "fsm.py").read_bytes()).hexdigest()
+    out["_law_sha256"] = law_sha256()
     json.dump(out, sys.stdout, indent=1)
     sys.stdout.write("\n")
     return 0

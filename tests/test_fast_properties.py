@@ -5,17 +5,18 @@ campaign does): no pair ever closer than the safety distance, every UAV on the c
 in the second test): the thresholds and the predictions must hold when a step jumps past a point."""
 import math
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 from companion.law.params import LawParams
 from sitl.generate import make_scenario, random_starts, satisfies_assumption1
 from sitl.kinematic import simulate
-from tests.helpers import paper_params
+from tests.helpers import loiters_gap_m, paper_params
 
 
 def _check(p, seed, n, dt_s, t_max_s=6000.0):
     starts = random_starts(n, p, seed)
     assert satisfies_assumption1(starts, p)
+    assume(loiters_gap_m(starts, p) >= p.safety_distance_m)     # see tests/helpers.py
     res = simulate(make_scenario("random", p, starts, dt_s=dt_s, t_max_s=t_max_s), sample_s=dt_s)
     on = {tr.uav_id for tr in res.transitions if tr.mode == "ON_CIRCLE"}
     assert on == {u.id for u in starts}, f"not all on the circle by {res.t_end_s} s"

@@ -5,12 +5,12 @@ aircraft already circulating rejoins there when the circle around it is clear (r
 interruption), otherwise it goes through the join protocol from where it is."""
 import math
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 from companion.law import CoordinationLaw
 from companion.law.types import Mode, OwnState, PeerState
 from sitl.generate import random_starts
-from tests.helpers import advance, paper_params
+from tests.helpers import advance, loiters_gap_m, paper_params
 
 
 def on_circle_pose(p, beta):
@@ -99,6 +99,7 @@ def _fly_perturbed(p, seed, n, victim, t_perturb, push_m, dt=0.25, t_max=6000.0)
 def test_random_swarms_with_one_uav_restarted_and_pushed_off_stay_apart_and_converge(seed, n, victim, t_perturb,
                                                                                      push_m):
     p = paper_params(safety_distance_m=10.0)
+    assume(loiters_gap_m(random_starts(n, p, seed), p) >= p.safety_distance_m)     # see tests/helpers.py
     cmds, dmin, t = _fly_perturbed(p, seed, n, victim, t_perturb, push_m)
     assert all(c.mode is Mode.ON_CIRCLE for c in cmds.values()), f"not all on the circle by {t:.0f} s"
     assert dmin >= p.safety_distance_m, dmin

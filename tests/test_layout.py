@@ -7,7 +7,7 @@
 - imports point one way inside ``companion/``: the autopilot backends and the peer bus know
   nothing of each other, of the loop or of the field tools; the field tools never import the loop;
 - ``sitl/jsbsim/mavlink_face*`` never imports the server that drives it;
-- no module is much over 400 lines (``companion/law/fsm.py`` is the one exception, named below).
+- no module is much over 400 lines.
 """
 from __future__ import annotations
 
@@ -19,8 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 MAX_LINES = 420
 #: modules allowed over MAX_LINES, with the reason (each one is a debt, not a precedent)
-OVERSIZE_OK = {"companion/law/fsm.py": "the five-state machine of the paper, one class whose states share their "
-                                        "memory; its geometry, parameters, types and the fast strategy are apart"}
+OVERSIZE_OK: dict[str, str] = {}
 PURE_LAW = tuple(sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "companion" / "law").glob("*.py")))
 IMPURE = {"pymavlink", "mavsdk", "jsbsim", "socket", "time", "os", "asyncio", "threading", "subprocess", "random"}
 

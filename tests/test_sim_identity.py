@@ -72,10 +72,9 @@ def test_the_recorded_reference_still_holds_for_the_law_it_was_recorded_on():
     change of the law's behaviour re-records it
     (python -m tests.sim_fingerprint --reference > tests/data/sim_reference.json)."""
     ref = json.loads((Path(__file__).parent / "data" / "sim_reference.json").read_text())
-    law = (Path(__file__).parents[1] / "companion" / "law" / "fsm.py").read_bytes()
-    import hashlib
-    if hashlib.sha256(law).hexdigest() != ref.get("_law_sha256"):
-        pytest.skip("companion/law/fsm.py changed since the reference was recorded (the comparison with "
+    from tests.sim_fingerprint import law_sha256
+    if law_sha256() != ref.get("_law_sha256"):
+        pytest.skip("companion/law/ changed since the reference was recorded (the comparison with "
                     "tests/reference_kinematic.py above still holds)")
     for name, scenario in CASES:
         assert fingerprint(simulate(scenario)) == ref[name], name

@@ -8,7 +8,9 @@ their units at the boundaries.
   ``ConfigError``, the project's one-line bad-input error.
 - :mod:`.types`: ``OwnState``, ``PeerState``, ``Command``, ``Mode``.
 - :mod:`.geometry`: corridors, safety circles, arcs, the Decision Point.
-- :mod:`.fsm`: ``CoordinationLaw``, the five-state machine and its priority rules.
+- :mod:`.fsm`: ``CoordinationLaw``, the five-state machine and its priority rules; :mod:`.circle` its
+  ON_CIRCLE part; :mod:`.state` its memory and the peer rules both strategies share.
+- :mod:`.fast`, :mod:`.fast_rules`: the ``fast`` strategy (``coordination.strategy: fast``).
 """
 from .fsm import CoordinationLaw
 

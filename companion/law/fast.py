@@ -31,7 +31,8 @@ from typing import Sequence
 
 from .geometry import TWO_PI, corridor_segment, dist_point_segment, leave_point, wrap_2pi, wrap_pi
 from .fast_rules import FastPredictions
-from .fsm import _LEAVE_WINDOW_RAD, NAN, CoordinationLaw, Memory, priority_key, visible
+from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
+from .state import NAN, Memory, priority_key, visible
 from .params import LawParams
 from .types import Command, Mode, OwnState, PeerState
 

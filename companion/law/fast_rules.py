@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from .fsm import circle_angle
+from .state import circle_angle
 from .geometry import TWO_PI, dist_point_segment, in_arc_behind
 from .types import Mode, PeerState
 

@@ -30,87 +30,26 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Sequence
 
 from .geometry import (TWO_PI, corridor_segment, dist_point_segment, in_arc_behind, leave_point,
                        right_loiter_centre, wrap_2pi, wrap_pi)
 from .params import LawParams
 from .types import Command, Mode, OwnState, PeerState
+from .circle import CircleFlight
+# Memory, priority_key, circle_angle, visible and REJOIN_HEADING_RAD are this module's API too
+from .state import (_COLLISION_AVOIDANCE, _CRUISE, _FINAL_APPROACH, _INITIAL_LOITER, _ON_CIRCLE,  # noqa: F401
+                    NAN, REJOIN_HEADING_RAD, Memory, circle_angle, priority_key, visible)
 
-NAN = float("nan")
 _PI = math.pi
 _HALF_PI = math.pi / 2
-# The states as module constants for the per-tick code: on Python 3.11 ``Mode.X`` (an attribute of an
-# Enum class) costs about 0.1 us, a global a fifth of that.
-_INITIAL_LOITER, _CRUISE, _COLLISION_AVOIDANCE, _FINAL_APPROACH, _ON_CIRCLE = (
-    Mode.INITIAL_LOITER, Mode.CRUISE, Mode.COLLISION_AVOIDANCE, Mode.FINAL_APPROACH, Mode.ON_CIRCLE)
 
 #: how far past the Leave Point the heading test still fires (rad); the test value grows
 #: monotonically at about omega_max while loitering, so a step never jumps over this window
 _LEAVE_WINDOW_RAD = 0.5
-#: a fresh law rejoins the circle directly only when flying within this of its tangent (rad)
-REJOIN_HEADING_RAD = 0.5
 
 
-@dataclass
-class Memory:
-    """What the FSM remembers between ticks. Plain data: copy it to snapshot the law."""
-
-    mode: Mode = Mode.INITIAL_LOITER
-    reason: str = "start"
-    started: bool = False
-    exiting: bool = False          # flying out before the initial loiter (started too near the circle)
-    leave_armed: bool = False      # the Leave Point test may fire (set once the heading test is negative)
-    anchor_x: float = NAN          # safety-circle centre / corridor start (see PeerState)
-    anchor_y: float = NAN
-    line_phi: float = NAN          # polar angle of the radial cruise line
-    turned: float = 0.0            # turn accumulated in the current loiter or final-approach arc (rad)
-    loiter_cx: float = NAN         # centre of the ground circle flown while loitering / in the final turn
-    loiter_cy: float = NAN
-    last_theta: float = NAN
-    last_t: float = NAN
-    lead_m: float = 0.0            # distance flown since the last tick: thresholds fire one step early
-    ca_cause: str = ""             # "corridor" | "clearance"
-    ca_loops: int = 0              # collision-avoidance loops flown so far (all causes)
-    fa_turning: bool = False       # past the FCP, in the final right turn
-    slot_alpha0: float = NAN       # virtual leader: alpha(t) = slot_alpha0 + omega_c * (t - slot_t0)
-    slot_t0: float = NAN
-    blockers: tuple[int, ...] = ()
-
-
-def priority_key(anchor_x_m: float, anchor_y_m: float, uav_id: int, doc_tie_m: float) -> tuple:
-    """Sort key of the priority rule: smaller key goes first.
-
-    Smaller DOC (distance of the anchor to the centre) first; DOCs in the same ``doc_tie_m``
-    bucket are equal, and then the greater corridor heading in [0, 2 pi) goes first; then the
-    smaller id. A strict total order, so no chain of yields can close on itself (no chain deadlock).
-    """
-    doc = math.hypot(anchor_x_m, anchor_y_m)
-    bucket = math.floor(doc / doc_tie_m) if doc_tie_m > 0.0 else doc
-    heading = wrap_2pi(math.atan2(-anchor_y_m, -anchor_x_m))
-    return (bucket, -heading, uav_id)
-
-
-def circle_angle(j: PeerState) -> float | None:
-    """Where a peer counts on the circle: its polar angle once on it, its slot when committed to its
-    final approach (where it will be on arrival), None otherwise."""
-    if j.mode is _ON_CIRCLE:
-        return math.atan2(j.y_m, j.x_m)
-    if j.mode is _FINAL_APPROACH and math.isfinite(j.slot_rad):
-        return j.slot_rad
-    return None
-
-
-def visible(own_x_m: float, own_y_m: float, peers: Iterable[PeerState], range_m: float,
-            own_id: int | None = None) -> list[PeerState]:
-    """The peers within detection range (ourselves excluded); the others are not seen."""
-    r2 = range_m * range_m
-    return [p for p in peers
-            if p.uav_id != own_id and (p.x_m - own_x_m) ** 2 + (p.y_m - own_y_m) ** 2 <= r2]
-
-
-class CoordinationLaw:
+class CoordinationLaw(CircleFlight):
     """One UAV's instance of the law. Create one per UAV; call :meth:`update` every guidance tick.
 
     ``coordination.strategy: fast`` makes the instance a :class:`companion.law.fast.FastLaw` (the hook:
@@ -289,53 +228,6 @@ class CoordinationLaw:
             return
         self._begin_loiter(x, y, th, lp)
 
-    def _rejoin_clear(self, x: float, y: float, th: float, peers: Sequence[PeerState]) -> bool:
-        """A pose on the circle, flying it counter-clockwise, with no peer on the circle (or committed
-        to its final approach, at its slot) in the clearance arc behind it or within the guard ahead,
-        and none within the guard of it at all."""
-        r_o = self.p.circle.radius_m
-        r = math.hypot(x, y)
-        beta = math.atan2(y, x)
-        if abs(r - r_o) > self._rejoin_radial_m or abs(wrap_pi(beta + math.pi / 2 - th)) > REJOIN_HEADING_RAD:
-            return False
-        ahead = self._guard_m / r_o
-        for j in visible(x, y, peers, self.p.detection_range_m, self.uav_id):
-            if math.hypot(j.x_m - x, j.y_m - y) < self._guard_m:
-                return False
-            bj = circle_angle(j)
-            if bj is None:
-                continue
-            if in_arc_behind(bj, beta, self.p.clearance_rad) or in_arc_behind(beta, bj, ahead):
-                return False
-        return True
-
-    def _gap_ahead_m(self, x: float, y: float, beta: float | None = None) -> float:
-        """Arc length to the nearest visible peer ahead on the circle (inf: none); ``beta`` is
-        ``atan2(y, x)``, given when the caller has it."""
-        if beta is None:
-            beta = math.atan2(y, x)
-        best = math.inf
-        r2 = self._range2_m2
-        on = _ON_CIRCLE
-        own_id = self.uav_id
-        atan2 = math.atan2
-        for j in self._peers:          # every tick on the circle: no intermediate list (see visible())
-            if j.mode is not on or j.uav_id == own_id:
-                continue
-            jx, jy = j.x_m, j.y_m
-            # wrap_2pi(angle - beta) for a difference in [-2 pi, 2 pi]: the same value wherever the
-            # test below can pass. The angle test first: it rejects more, and cheaper, than the range.
-            d = atan2(jy, jx) - beta
-            if d < 0.0:
-                d += TWO_PI
-            if not (0.0 < d < _PI and d < best):
-                continue
-            dx, dy = jx - x, jy - y
-            if dx * dx + dy * dy > r2:
-                continue
-            best = d
-        return best * self._r_o
-
     def _begin_loiter(self, x: float, y: float, th: float, lp: tuple[float, float]) -> None:
         m = self.m
         m.exiting = False
@@ -476,12 +368,6 @@ class CoordinationLaw:
     def _clamp_w(self, w: float) -> float:
         return -self._w if w < -self._w else (self._w if w > self._w else w)
 
-    def _slot(self, t_s: float) -> float:
-        m = self.m
-        if not math.isfinite(m.slot_alpha0):
-            return NAN
-        return wrap_pi(m.slot_alpha0 + self.p.omega_circle_radps * (t_s - m.slot_t0))
-
     def _out(self, v: float, w: float, transitioned: bool, t_s: float = NAN) -> Command:
         m = self.m
         return Command(m.mode, v, w, m.reason, m.anchor_x, m.anchor_y,
@@ -527,36 +413,3 @@ class CoordinationLaw:
             w = self._loiter(x, y, th, v) if m.fa_turning else self._line_follow(x, y, th, m.line_phi)
             return self._out(self._v_c, w, transitioned, t_s)
         return self._on_circle(x, y, th, t_s, transitioned)
-
-    def _on_circle(self, x: float, y: float, th: float, t_s: float, transitioned: bool) -> Command:
-        """ON_CIRCLE: virtual leader with phase (speed) and radial (vector field) feedback. Every tick
-        of most of a flight: written out with the constants of __init__ (same operations, same order)."""
-        m = self.m
-        r = math.hypot(x, y)
-        beta = math.atan2(y, x)
-        gap = self._gap_ahead_m(x, y, beta)
-        a0 = m.slot_alpha0
-        slot = ((a0 + self._omega_c * (t_s - m.slot_t0) + _PI) % TWO_PI - _PI) if math.isfinite(a0) else NAN
-        e_phase = (slot - beta + _PI) % TWO_PI - _PI
-        if abs(e_phase) > self._reslot_rad and gap >= self._guard_m:
-            # far from its slot (held back, pushed off, delayed): take the free slot where it is, not a chase
-            m.slot_alpha0, m.slot_t0 = beta, t_s
-            m.reason = "slot too far: took the free slot where it is"
-            transitioned = True
-            e_phase = 0.0
-            slot = self._slot(t_s)
-        v = self._v_c + self._k_phase_r_o * e_phase
-        if gap < self._guard_m:
-            # separation guard: never close on the UAV ahead below the safety distance, whatever the slot
-            a = self.p.airframe
-            s = self.p.safety_distance_m
-            frac = max(0.0, (gap - s) / (self._guard_m - s))
-            v = min(v, a.v_min_mps + (a.v_c_mps - a.v_min_mps) * frac)
-        v_min, v_max = self._v_min, self._v_max
-        v = v_min if v < v_min else (v_max if v > v_max else v)
-        r_l = self._r_l
-        desired = beta + _HALF_PI + math.atan(self._k_radial * (r - self._r_o) / r_l)
-        w = v / (r_l if r_l > r else r) + self._k_heading * ((desired - th + _PI) % TWO_PI - _PI)
-        w_max = self._w
-        w = -w_max if w < -w_max else (w_max if w > w_max else w)
-        return Command(_ON_CIRCLE, v, w, m.reason, m.anchor_x, m.anchor_y, slot, transitioned)
