@@ -103,7 +103,9 @@ class FastLaw(FastPredictions, CoordinationLaw):
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(t_s)):
             return self._out(self._v_c, -self._w_nom, False)
         self._own_v = own.v_mps if (math.isfinite(own.v_mps) and own.v_mps > 0.0) else self._v_c
-        self._peers = peers
+        # the peers in detection range, for every rule (the paper's limited detection range: the speed
+        # predictions too, so what fast decides never depends on how far a radio carries)
+        self._peers = visible(x, y, peers, self.p.detection_range_m, self.uav_id)
         transitioned = False
         if not m.started:
             self._start(x, y, th, peers, t_s)

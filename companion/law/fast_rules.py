@@ -117,11 +117,11 @@ class FastPredictions:
     # ------------------------------------------------------------------ rule 3: speed for a free slot
 
     def _traffic(self) -> list[tuple[float, float]]:
-        """Where every peer heard counts on the circle: ``(angle now, from when)`` pairs, the angle
+        """Where every peer in view counts on the circle: ``(angle now, from when)`` pairs, the angle
         moving at omega_c; ``from when`` (s from now) is 0 for a peer on the circle or committed (its
         polar angle or slot), and for a peer cruising in, the time it reaches its own Decision Point
-        (its slot as it would get it at its speed now). Every message heard, not only the visible
-        ones: the speed is an optimisation, never a safety gate."""
+        (its slot as it would get it at its speed now). Only the peers in detection range (the
+        paper's limited detection), as every rule; the speed is an optimisation, never a safety gate."""
         out = []
         p = self.p
         w_c = p.omega_circle_radps
