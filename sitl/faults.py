@@ -319,6 +319,10 @@ def _clear(s, fault: Fault, proxy) -> None:
         s.procs[VICTIM].send_signal(signal.SIGCONT)
 
 
+#: sim seconds before a fault's end from which a setpoint counts as the re-join, not as commanding
+END_MARGIN_S = 0.5
+
+
 def _score_commanding(res: RunResult, s, fault: Fault, proxy, t_end: float | None) -> None:
     """From the proxy on the victim's autopilot link (sim seconds): ``stop_commanding_s``, how long
     after the cut or the stall began the companion still sent setpoints (counted whether the proxy
@@ -328,7 +332,10 @@ def _score_commanding(res: RunResult, s, fault: Fault, proxy, t_end: float | Non
         return
     end = math.inf if t_end is None else t_end
     sent = list(proxy[0].sent)
-    during = [sim for sim, _, _ in sent if fault.at_s <= sim <= end]
+    # A setpoint stamped within END_MARGIN_S of the end answers the restored link's first telemetry:
+    # the proxy stamps with the autopilot time it last saw, which lags (ArduPlane at 10x: a re-join
+    # at once was stamped exactly at the end and scored as 10 s of commanding through a 10 s cut).
+    during = [sim for sim, _, _ in sent if fault.at_s <= sim <= end - END_MARGIN_S]
     res.stop_commanding_s = round(max(during) - fault.at_s, 2) if during else 0.0
     ap_end = proxy[0].ap_at(end) if math.isfinite(end) else math.inf
     res.stale_setpoints = sum(1 for sim, tb, fwd in sent if fwd and sim > end and tb < ap_end - 1.0)
