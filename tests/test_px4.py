@@ -133,6 +133,25 @@ def _wait(pred, timeout_s: float, poll_s: float = 0.1):
     return pred()
 
 
+def _sim_wait(gcs, sim_s: float, pred=None, poll_s: float = 0.05):
+    """Wait ``sim_s`` seconds of PX4's own clock (``time_boot_ms``), or until ``pred()`` is true.
+    PX4 runs at up to SPEED x real time, slower on a loaded machine: wall-time waits scaled by SPEED
+    gave it too little sim time (CI: a turn measured before it had settled, a companion stopped in
+    CRUISE). A wall cap of sim_s / 0.3 (a PX4 below 0.3x) ends it anyway."""
+    t0 = gcs.snapshot().t_boot_s
+    end = time.monotonic() + sim_s / 0.3 + 5.0
+    while time.monotonic() < end:
+        if pred is not None:
+            v = pred()
+            if v:
+                return v
+        t = gcs.snapshot().t_boot_s
+        if t - t0 >= sim_s:
+            break
+        time.sleep(poll_s)
+    return pred() if pred is not None else None
+
+
 def _decisions(d: Path) -> list[dict]:
     p = d / "decisions.jsonl"
     return [json.loads(x) for x in p.read_text().splitlines()] if p.exists() else []
@@ -177,15 +196,6 @@ def _companion(cfg: Path, inst, log_dir: Path, engage: bool = True) -> subproces
                             stdout=open(log_dir / "stderr.log", "w"), stderr=subprocess.STDOUT)
 
 
-def _course_rate(gcs, sim_s: float) -> float:
-    """Mean ground-course rate (rad/s of sim time, math sign) over ``sim_s``."""
-    a = gcs.snapshot()
-    time.sleep(sim_s / SPEED)
-    b = gcs.snapshot()
-    th_a, th_b = math.atan2(a.vn_mps, a.ve_mps), math.atan2(b.vn_mps, b.ve_mps)
-    return math.remainder(th_b - th_a, 2 * math.pi) / (b.t_boot_s - a.t_boot_s)
-
-
 @needs_px4
 def test_lateral_acceleration_sign_on_the_real_binary(aircraft):
     """A line through the aircraft along its own course (no course loop), curvature for a LEFT turn
@@ -201,9 +211,14 @@ def test_lateral_acceleration_sign_on_the_real_binary(aircraft):
         assert info.setpoint_timeout_s == pytest.approx(0.5 * SPEED)
 
         def stream(mirrored: bool, sim_s: float) -> None:
-            end = time.monotonic() + sim_s / SPEED
-            while time.monotonic() < end:
+            t_end, wall_end = None, time.monotonic() + sim_s / 0.3 + 5.0
+            while time.monotonic() < wall_end:
                 st = ap.next_state(1.0)
+                if st is None:
+                    continue
+                t_end = st.t_s + sim_s if t_end is None else t_end      # PX4's clock (time_boot_ms)
+                if st.t_s >= t_end:
+                    break
                 ned = ap.local_ned(st)
                 pos, vel, acc = path_setpoint(ned[0], ned[1], ned[2] + st.rel_alt_m - 50.0, st.course_rad,
                                               st.ground_speed_mps, omega, mirrored)
@@ -248,7 +263,8 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
         evs = _wait(lambda: [e for e in _decisions(d) if e["event"] == "engaged"], 10.0)
         assert evs
         on = _wait(lambda: [e for e in _decisions(d) if e["event"] == "transition" and e["mode"] == "ON_CIRCLE"],
-                   420.0 / SPEED, 0.5)
+                   0.0, 0.5) or _sim_wait(gcs, 420.0, lambda: [e for e in _decisions(d) if e["event"] == "transition"
+                                                           and e["mode"] == "ON_CIRCLE"])
         assert on, [e["mode"] for e in _decisions(d) if e["event"] == "transition"]
         assert gcs.mode() == "OFFBOARD"
         # 20 s on the circle: radius error from PX4's own position
@@ -256,8 +272,8 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
         from companion.vehicle import load_vehicle_config
         origin = load_vehicle_config(cfg, inst.sysid).origin
         errs = []
-        end = time.monotonic() + 20.0 / SPEED
-        while time.monotonic() < end:
+        t_end = gcs.snapshot().t_boot_s + 20.0
+        while gcs.snapshot().t_boot_s < t_end:
             s = gcs.snapshot()
             x, y, _ = enu_from_geodetic(s.lat_deg, s.lon_deg, 0.0, origin)
             errs.append(math.hypot(x, y) - 150.0)
@@ -279,7 +295,7 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
         assert p.poll() is None
         # the stream has stopped: PX4 refuses OFFBOARD now (no offboard signal)
         assert gcs.set_mode(6) != 0
-        time.sleep(3.0 / SPEED)
+        _sim_wait(gcs, 3.0)
         assert gcs.mode() == "AUTO.LOITER"
         ev = [e["event"] for e in _decisions(d)]
         assert ev.count("engage_requested") == 1 and "stop_commanding" in ev
@@ -307,7 +323,7 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
     p = _companion(cfg, inst, d)
     try:
         assert _wait(lambda: gcs.mode() == "OFFBOARD", 60.0)
-        time.sleep(3.0 / SPEED)
+        _sim_wait(gcs, 3.0)
     finally:
         p.kill()
         p.wait(5)
@@ -319,7 +335,7 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
     loss_t = 0.5 * SPEED      # COM_OF_LOSS_T in SITL (sim s), see the sign test
     print(f"killed companion: PX4 left OFFBOARD after {t_left - t_kill:.2f} s (COM_OF_LOSS_T {loss_t:g} s) into {mode}")
     assert t_left - t_kill < loss_t + 2.0
-    time.sleep(5.0 / SPEED)
+    _sim_wait(gcs, 5.0)
     s = gcs.snapshot()
     assert s.armed and s.rel_alt_m > 20.0 and gcs.mode() != "OFFBOARD"
 
