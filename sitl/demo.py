@@ -1,4 +1,4 @@
-"""``orbit demo [SCENARIO] [--speedup K] [--out DIR]``: the swarm flying end to end.
+"""``orbit demo [SCENARIO] [--speedup K] [--strategy paper|fast] [--out DIR]``: the swarm flying end to end.
 
 JSBSim SITL (in this process, one thread: :class:`sitl.jsbsim.server.SitlServer`) + the peer-radio
 relay (a subprocess: ``python -m sitl.peer_radio``) + one companion per UAV (real OS processes:
@@ -20,8 +20,8 @@ import argparse
 import math
 import sys
 
-from companion.law.params import ConfigError
-from companion.scenario import load_scenario
+from companion.law.params import STRATEGIES, ConfigError
+from companion.scenario import Scenario, load_scenario
 
 from .scaling import (AIRFRAME_TURN_FRACTION, auto_scale, coordination_dict, for_airframe,  # noqa: F401
                       scale_scenario, swarm_dict)
@@ -43,6 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="geometric scale k (lengths and speeds x k); default: automatic (paper: 2)")
     p.add_argument("--t-max-s", type=real(0, 1e6, lo_open=True, example="4000"), default=None, help="stop after this much sim time (default: the scenario's)")
     p.add_argument("--settle-s", type=real(0, 1e6, example="60"), default=60.0, help="stop this long after all are ON_CIRCLE (default 60)")
+    p.add_argument("--strategy", default=None, metavar="NAME",
+                   help="coordination strategy, overriding the scenario's coordination.strategy: paper or fast")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--autopilot", choices=("imitation", "arduplane", "px4"), default="imitation",
@@ -75,6 +77,17 @@ def check_machine(n_uavs: int, speedup: float) -> None:
                           f"rate", f"use --speedup {max(0.5, math.floor(ok * 2) / 2):g} or less")
 
 
+def with_strategy(sc: Scenario, strategy: str | None) -> Scenario:
+    """The scenario with ``coordination.strategy`` replaced (``--strategy``; None keeps the file's)."""
+    if strategy is None:
+        return sc
+    if strategy not in STRATEGIES:
+        raise ConfigError("--strategy", f"unknown strategy {strategy!r}", "use one of: " + ", ".join(STRATEGIES))
+    from dataclasses import replace
+    p = sc.params
+    return replace(sc, params=type(p)(p.airframe, p.circle, replace(p.coordination, strategy=strategy)))
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
@@ -82,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise ConfigError("--speedup", f"must be > 0, got {args.speedup:g}", f"use e.g. {DEFAULT_SPEEDUP:g}")
-    sc0 = load_scenario(args.scenario)
+    sc0 = with_strategy(load_scenario(args.scenario), getattr(args, "strategy", None))
     px4 = getattr(args, "autopilot", "imitation") == "px4"
     k = (1.0 if px4 else auto_scale(sc0)) if args.scale is None else args.scale   # PX4's SIH plane flies ~12 m/s
     if not (math.isfinite(k) and k > 0):
@@ -111,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     flown_on = "JSBSim" if backend is None else ("real PX4 SIH SITL" if px4 else f"real ArduPlane SITL ({args.fdm} physics)")
     console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on {flown_on}, scale k={k:g} "
                   f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m at "
-                  f"{sc.params.coordination.nominal_turn_fraction:g} omega_max), "
+                  f"{sc.params.coordination.nominal_turn_fraction:g} omega_max), strategy {sc.params.coordination.strategy}, "
                   f"speedup {args.speedup:g}, out {out}/")
     for w in warnings:
         console.print(f"[yellow]warning[/]: {w}")
@@ -168,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
     summary["run"]["source"] = ("jsbsim+companions" if backend is None else
                                 "px4-sih+companions" if px4 else f"arduplane-{args.fdm}+companions")
     summary["run"]["scale_k"] = k
+    summary["run"]["strategy"] = sc.params.coordination.strategy
     summary["run"]["speedup_requested"] = args.speedup
     summary["run"]["speedup_achieved"] = round(rtf, 2)
     if sim_error:
