@@ -1,0 +1,57 @@
+"""The ``fast`` strategy flown on second-order dynamics: the bundled 3-UAV scenario through the real
+``orbit demo`` CLI (``--strategy fast``), on JSBSim with the ArduPlane imitation and, when
+``ORBIT_ARDUPLANE`` names a binary, on the real ArduPlane SITL. Every companion is a real process
+reading the strategy from its swarm file; the checks read the SITL truth (summary.json) and the
+companions' own decision logs."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+SCENARIO = Path(__file__).resolve().parents[1] / "configs" / "scenarios" / "sitl_fast3.yaml"
+BIN = os.environ.get("ORBIT_ARDUPLANE")
+needs_arduplane = pytest.mark.skipif(not BIN or not Path(BIN).is_file(),
+                                     reason="ORBIT_ARDUPLANE is unset or not a file (an ArduPlane SITL binary)")
+
+
+def fly_fast(out: Path, *extra: str):
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "demo", str(SCENARIO), "--strategy", "fast",
+                        "--speedup", "10", "--settle-s", "20", "--no-plots", "--quiet", "--out", str(out), *extra],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return json.loads((out / "summary.json").read_text())["run"]
+
+
+def transitions(out: Path, uid: int) -> list[dict]:
+    lines = (out / f"uav{uid}" / "decisions.jsonl").read_text().splitlines()
+    return [d for d in map(json.loads, lines) if d["event"] == "transition"]
+
+
+def check_converged_and_separated(out: Path, run: dict) -> None:
+    assert run["strategy"] == "fast" and run["source"].endswith("+companions")
+    assert yaml.safe_load((out / "swarm.yaml").read_text())["coordination"]["strategy"] == "fast"
+    assert run["converged"] and run["ok"] and run["companions_died"] == []
+    assert run["samples_below_safety_distance"] == 0
+    assert run["min_separation_m"] >= run["safety_distance_m"], run
+    assert run["bound_violations"] == 0
+    for uid in (1, 2, 3):     # every companion's FSM ended on the circle, by the law's own account
+        assert transitions(out, uid)[-1]["mode"] == "ON_CIRCLE", transitions(out, uid)[-3:]
+
+
+def test_that_fast_flies_three_uavs_onto_the_circle_on_jsbsim_without_a_separation_breach(tmp_path):
+    out = tmp_path / "out"
+    run = fly_fast(out)
+    check_converged_and_separated(out, run)
+    # the companions flew fast's rules, not the paper's: a shorter (left) start turn is fast-only
+    reasons = [d["reason"] for uid in (1, 2, 3) for d in transitions(out, uid)]
+    assert any("left turn" in r for r in reasons), reasons
+
+
+@needs_arduplane
+def test_that_fast_flies_three_uavs_onto_the_circle_on_real_arduplane(tmp_path):
+    out = tmp_path / "out"
+    check_converged_and_separated(out, fly_fast(out, "--autopilot", "arduplane", "--arduplane", BIN))
