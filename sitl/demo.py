@@ -121,10 +121,12 @@ def run(args: argparse.Namespace) -> int:
     out = out_dir(args.out, "--out")
     t_max = args.t_max_s or sc.sim.t_max_s
     console = Console(stderr=True, soft_wrap=True)   # no wrap at 80 columns when piped
+    kc = sc.params.coordination
+    strategy = kc.strategy + (f" (arcs at {kc.fast_arc_turn_fraction:g} omega_max)" if kc.strategy == "fast" else "")
     flown_on = "JSBSim" if backend is None else ("real PX4 SIH SITL" if px4 else f"real ArduPlane SITL ({args.fdm} physics)")
     console.print(f"[bold]orbit demo[/] {sc0.name}: {len(sc.uavs)} UAVs on {flown_on}, scale k={k:g} "
                   f"(v_c {a.v_c_mps:g} m/s, R_o {sc.params.circle.radius_m:g} m, R_l {sc.params.r_l_m:g} m at "
-                  f"{sc.params.coordination.nominal_turn_fraction:g} omega_max), strategy {sc.params.coordination.strategy}, "
+                  f"{sc.params.coordination.nominal_turn_fraction:g} omega_max), strategy {strategy}, "
                   f"speedup {args.speedup:g}, out {out}/")
     for w in warnings:
         console.print(f"[yellow]warning[/]: {w}")

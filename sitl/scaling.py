@@ -69,13 +69,18 @@ AIRFRAME_TURN_FRACTION = 0.8
 
 def for_airframe(sc: Scenario) -> Scenario:
     """The scenario with loiters planned at no more than ``AIRFRAME_TURN_FRACTION`` of omega_max
-    (a scenario written for the ideal kinematics, like the paper's, plans at omega_max)."""
+    (a scenario written for the ideal kinematics, like the paper's, plans at omega_max), and the
+    ``fast`` strategy's loiters and final arc flown no faster than turns at that fraction
+    (``fast_arc_turn_fraction``, default 0.96: 4 % of omega_max left to hold a ground circle, so on
+    JSBSim and ArduPlane its loiters drifted out by up to 28 m without wind and 61 m in 4 m/s of
+    wind, beyond the s + hysteresis its start-turn and looping-peer rules keep from them)."""
     k = sc.params.coordination
-    if k.nominal_turn_fraction <= AIRFRAME_TURN_FRACTION:
+    if k.nominal_turn_fraction <= AIRFRAME_TURN_FRACTION and k.fast_arc_turn_fraction <= AIRFRAME_TURN_FRACTION:
         return sc
     from dataclasses import replace
-    return replace(sc, params=type(sc.params)(sc.params.airframe, sc.params.circle,
-                                              replace(k, nominal_turn_fraction=AIRFRAME_TURN_FRACTION)))
+    k = replace(k, nominal_turn_fraction=min(k.nominal_turn_fraction, AIRFRAME_TURN_FRACTION),
+                fast_arc_turn_fraction=min(k.fast_arc_turn_fraction, AIRFRAME_TURN_FRACTION))
+    return replace(sc, params=type(sc.params)(sc.params.airframe, sc.params.circle, k))
 
 
 def swarm_dict(sc: Scenario, autopilot_uris: dict[int, str], peers_uri: str, guidance: dict | None = None) -> dict:

@@ -38,6 +38,9 @@ def check_converged_and_separated(out: Path, run: dict) -> None:
     assert run["samples_below_safety_distance"] == 0
     assert run["min_separation_m"] >= run["safety_distance_m"], run
     assert run["bound_violations"] == 0
+    # the arrival swings by less than s: fast's arcs are flown with the airframe's turn authority left
+    # (sitl.scaling.for_airframe; at fast_arc_turn_fraction 0.96 ArduPlane arrived 17 m inside the circle)
+    assert run["radius_error_max_m"] < run["safety_distance_m"], run
     for uid in (1, 2, 3):     # every companion's FSM ended on the circle, by the law's own account
         assert transitions(out, uid)[-1]["mode"] == "ON_CIRCLE", transitions(out, uid)[-3:]
 
@@ -55,3 +58,11 @@ def test_that_fast_flies_three_uavs_onto_the_circle_on_jsbsim_without_a_separati
 def test_that_fast_flies_three_uavs_onto_the_circle_on_real_arduplane(tmp_path):
     out = tmp_path / "out"
     check_converged_and_separated(out, fly_fast(out, "--autopilot", "arduplane", "--arduplane", BIN))
+
+
+def test_that_an_unknown_demo_strategy_is_one_line_exit_2_and_nothing_flown(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "demo", str(SCENARIO), "--strategy", "fastest",
+                        "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "--strategy" in r.stderr and "paper, fast" in r.stderr
+    assert not (tmp_path / "o").exists()
