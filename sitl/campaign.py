@@ -189,7 +189,10 @@ def add_arguments(p) -> None:
                           ("r_uav_m", "UAV radius")):
         p.add_argument("--" + key.replace("_", "-"), dest=key,
                        help=f"{helptext}: a number, a range lo-hi or a sweep a,b,c; default {PARAM_DEFAULTS[key]}")
-    p.add_argument("--strategy", help="coordination strategy, or a sweep a,b: paper (fast: not built yet); default paper")
+    p.add_argument("--strategy", help="coordination strategy, or a sweep a,b: paper, fast; default paper")
+    p.add_argument("--spacing", help="coordination.spacing of every swarm: slots (default) or even (acts once all "
+                                     "are on the circle: give a --settle-s to fly it)")
+    p.add_argument("--settle-s", dest="settle_s", help="fly on this long after all are on the circle; default 60")
     p.add_argument("--n-frac-cap", dest="n_frac_cap", help="N at most this fraction of the capacity; default 0.6")
     p.add_argument("--dt-turn-rad", dest="dt_turn_rad", help="step as turn per step: dt = this / omega_max; default 0.02")
     p.add_argument("--nmax-c", dest="nmax_c", help="also fly the ring N_max for these c values, e.g. 1.5,2,3")

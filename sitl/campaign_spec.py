@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from companion.law.params import STRATEGIES, ConfigError, LawParams, check_keys  # STRATEGIES: paper, fast
+from companion.law.params import SPACINGS, STRATEGIES, ConfigError, LawParams, check_keys  # paper, fast; slots, even
 
 
 
@@ -36,6 +36,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "settle_s": 60.0,
     "stall_loops": 20.0,
     "nmax_c": [],                # c values for the ring N_max (tools/nmax.py's method); [] = skip
+    "spacing": "slots",          # coordination.spacing of every swarm: slots | even (acts once all are on)
 }
 INT_KEYS = {"n", "runs", "seed"}
 COLUMNS = ("case", "seed", "strategy", "n", "radius_m", "v_c_mps", "v_min_mps", "v_max_mps", "omega_max_radps",
@@ -68,6 +69,7 @@ class Spec:
     settle_s: float = 60.0
     stall_loops: float = 20.0
     nmax_c: tuple[float, ...] = ()
+    spacing: str = "slots"
     source: dict = field(default_factory=dict)
 
     def sweeps(self) -> list[dict[str, Any]]:
@@ -141,6 +143,11 @@ def make_spec(data: Any, source: str = "spec") -> Spec:
                 out.append(x)
             run[k] = tuple(out)
             continue
+        if k == "spacing":
+            if v not in SPACINGS:
+                raise ConfigError(k, f"unknown spacing {v!r}", "use one of: " + ", ".join(SPACINGS))
+            run[k] = v
+            continue
         v = _value(k, k, v)
         if isinstance(v, (list, tuple)):
             raise ConfigError(k, "must be a single number", f"write e.g. {d}")
@@ -178,7 +185,8 @@ def law_params(case: dict) -> LawParams:
          "omega_max_radps": case["omega_max_radps"], "r_uav_m": case["r_uav_m"]},
         {"radius_m": case["radius_m"]},
         {"clearance_c": case["clearance_c"], "safety_distance_m": case["safety_distance_m"],
-         "strategy": case["strategy"] if isinstance(case.get("strategy"), str) else "paper"})
+         "strategy": case["strategy"] if isinstance(case.get("strategy"), str) else "paper",
+         "spacing": case.get("spacing", "slots")})
 
 
 def _draw(rng: random.Random, key: str, v: Any) -> Any:
@@ -226,7 +234,7 @@ def make_cases(spec: Spec) -> list[dict]:
                                   "circle's capacity", "lower n, raise radius_m or n_frac_cap")
             case["seed"] = rng.randrange(2 ** 31)
             case.update(dt_turn_rad=spec.dt_turn_rad, t_max_s=spec.t_max_s, settle_s=spec.settle_s,
-                        stall_loops=spec.stall_loops)
+                        stall_loops=spec.stall_loops, spacing=spec.spacing)
             # each swarm once per strategy listed: the same parameters and starts, consecutive cases
             strategies = spec.params["strategy"]
             for st in (strategies if isinstance(strategies, list) else [strategies]):

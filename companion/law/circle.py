@@ -64,6 +64,32 @@ class CircleFlight:
             best = d
         return best * self._r_o
 
+    def _even_phase(self, x: float, y: float, beta: float) -> float | None:
+        """``spacing: even``: the phase error to the middle of the neighbours ahead and behind on the
+        circle, ``(gap ahead - gap behind) / 2`` (rad), each gap counted at most ``_even_arc`` (the arc
+        within which a peer on the circle is surely in detection range: a gap beyond it may hide an
+        unseen peer). None (keep the slot) unless every peer in view is on the circle and one is."""
+        on = _ON_CIRCLE
+        r2 = self._range2_m2
+        ahead = behind = TWO_PI
+        for j in self._peers:
+            if j.uav_id == self.uav_id:
+                continue
+            dx, dy = j.x_m - x, j.y_m - y
+            if dx * dx + dy * dy > r2:
+                continue
+            if j.mode is not on:
+                return None       # a UAV joining or leaving in view: everyone keeps its slot at omega_c
+            d = (math.atan2(j.y_m, j.x_m) - beta) % TWO_PI
+            if 0.0 < d < ahead:
+                ahead = d
+            if 0.0 < TWO_PI - d < behind:
+                behind = TWO_PI - d
+        if ahead == TWO_PI:
+            return None
+        cap = self._even_arc
+        return 0.5 * (min(ahead, cap) - min(behind, cap))
+
     def _slot(self, t_s: float) -> float:
         m = self.m
         if not math.isfinite(m.slot_alpha0):
@@ -80,7 +106,13 @@ class CircleFlight:
         a0 = m.slot_alpha0
         slot = ((a0 + self._omega_c * (t_s - m.slot_t0) + _PI) % TWO_PI - _PI) if math.isfinite(a0) else NAN
         e_phase = (slot - beta + _PI) % TWO_PI - _PI
-        if abs(e_phase) > self._reslot_rad and gap >= self._guard_m:
+        e_even = self._even_phase(x, y, beta) if self._even else None
+        if e_even is not None:
+            # even spacing: steer to the middle of the neighbours; the slot follows the UAV, so should a
+            # joiner come into view, every UAV keeps the place it holds then, at omega_c
+            m.slot_alpha0, m.slot_t0 = beta, t_s
+            slot, e_phase = beta, e_even
+        elif abs(e_phase) > self._reslot_rad and gap >= self._guard_m:
             # far from its slot (held back, pushed off, delayed): take the free slot where it is, not a chase
             m.slot_alpha0, m.slot_t0 = beta, t_s
             m.reason = "slot too far: took the free slot where it is"

@@ -93,6 +93,8 @@ class CoordinationLaw(CircleFlight):
         self._k_heading = k.k_heading_radps
         self._line_gain_per_m = k.line_gain_per_m
         self._range2_m2 = params.detection_range_m ** 2
+        self._even = k.spacing == "even"
+        self._even_arc = 2.0 * math.asin(min(1.0, params.detection_range_m / (2.0 * r_o)))
 
     # ------------------------------------------------------------------ memory
 

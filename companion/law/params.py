@@ -101,6 +101,16 @@ def _strategy(path: str, value: Any) -> str:
     return value
 
 
+#: how the UAVs space themselves on the circle ``coordination.spacing`` accepts
+SPACINGS = ("slots", "even")
+
+
+def _spacing(path: str, value: Any) -> str:
+    if value not in SPACINGS:
+        raise ConfigError(path, f"unknown spacing {value!r}", "use one of: " + ", ".join(SPACINGS))
+    return value
+
+
 # ----------------------------------------------------------------------------- parameters
 
 
@@ -198,11 +208,16 @@ class Coordination:
     #: ``fast`` only: loiters and the final arc (radius R_l) are flown at the speed that turns at
     #: this fraction of omega_max, at most v_max (and never below v_c)
     fast_arc_turn_fraction: float = 0.96
+    #: on the circle: ``slots`` (each UAV keeps the slot it arrived in, the paper's) or ``even`` (once
+    #: every peer in view is on the circle, each UAV steers to the middle of its neighbours ahead and
+    #: behind, so the swarm spreads evenly; README "Even spacing")
+    spacing: str = "slots"
 
     @classmethod
     def from_dict(cls, data: Any, path: str = "coordination") -> "Coordination":
         conv: dict[str, Any] = {f.name: _positive for f in fields(cls)}
         conv["strategy"] = _strategy
+        conv["spacing"] = _spacing
         for name in ("leave_tolerance_rad", "dp_tolerance_m", "fcp_tolerance_m", "loop_tolerance_rad",
                      "doc_tie_m", "block_hysteresis_m", "design_wind_mps"):
             conv[name] = _non_negative
