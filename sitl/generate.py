@@ -61,6 +61,27 @@ def ring_starts(n: int, params: LawParams, radius_m: float | None = None) -> lis
     return out
 
 
+def perturbed_ring_starts(n: int, params: LawParams, seed: int, radial_frac: float = 0.5,
+                          heading_rad: float = 0.5, max_tries: int = 2000) -> list[UavStart]:
+    """:func:`ring_starts` with each UAV pushed out by up to ``radial_frac`` of the ring radius and its
+    heading turned by up to ``heading_rad`` either way (seeded): the UAVs reach the circle at
+    staggered times, so the clearance rule decides (on the plain ring they all arrive at once).
+    Pushing out never brings two starts closer; a draw that breaks Assumption 1 is drawn again."""
+    rng = random.Random(seed)
+    base = ring_starts(n, params)
+    out: list[UavStart] = []
+    for u in base:
+        for _ in range(max_tries):
+            k = 1.0 + rng.uniform(0.0, radial_frac)
+            cand = UavStart(u.id, u.x_m * k, u.y_m * k, u.theta_rad + rng.uniform(-heading_rad, heading_rad))
+            if satisfies_assumption1(out + [cand], params):
+                out.append(cand)
+                break
+        else:
+            raise ValueError(f"could not perturb UAV {u.id} of a ring of {n} within Assumption 1")
+    return out
+
+
 def make_scenario(name: str, params: LawParams, starts: list[UavStart], dt_s: float = 0.05,
                   t_max_s: float = 4000.0, settle_s: float | None = 60.0) -> Scenario:
     return Scenario(name, params, tuple(starts), SimSettings(dt_s=dt_s, t_max_s=t_max_s, settle_s=settle_s))

@@ -2,12 +2,18 @@
 """N_max: the largest N the kinematic simulator brings onto the circle from a ring of starts.
 
     python tools/nmax.py [--safety-distance-m 30] [--clearance-c 2] [--n-max 60] [--nominal-turn-fraction 1.0]
-                         [--strategy paper|fast]
+                         [--strategy paper|fast] [--perturbed K]
 
 For each N, N UAVs start evenly on a ring (each heading straight in; the ring grows with N so
 Assumption 1 holds) with the paper's parameters; the run counts when every UAV is on the circle
 within t_max with no pair closer than the safety distance. Prints a line per N and N_max (the
 largest N of an unbroken run of successes from N = 2).
+
+``--perturbed K``: instead of the plain ring, K seeded perturbed rings per N
+(:func:`sitl.generate.perturbed_ring_starts`: each UAV pushed out by up to half the ring radius, its
+heading turned by up to 0.5 rad), N counting only when all K succeed. On the plain ring every UAV
+reaches the circle at once, and the ``fast`` strategy lets them all commit in the same tick, so the
+plain ring does not test its clearance rule; staggered arrivals do.
 """
 from __future__ import annotations
 
@@ -18,18 +24,21 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.law.params import LawParams  # noqa: E402
-from sitl.generate import make_scenario, ring_starts  # noqa: E402
+from companion.scenario import clearance_n_max  # noqa: E402
+from sitl.generate import make_scenario, perturbed_ring_starts, ring_starts  # noqa: E402
 from sitl.kinematic import simulate  # noqa: E402
 
 AIRFRAME = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
 
 
-def trial(n: int, params: LawParams, t_max_s: float) -> tuple[bool, str]:
-    sc = make_scenario(f"ring-{n}", params, ring_starts(n, params), dt_s=0.1, t_max_s=t_max_s, settle_s=0.0)
-    r = simulate(sc)
+def trial(n: int, params: LawParams, t_max_s: float, seed: int | None = None) -> tuple[bool, str]:
+    starts = ring_starts(n, params) if seed is None else perturbed_ring_starts(n, params, seed)
+    sc = make_scenario(f"ring-{n}", params, starts, dt_s=0.1, t_max_s=t_max_s, settle_s=0.0)
+    r = simulate(sc, record=False)
     on = len({tr.uav_id for tr in r.transitions if tr.mode == "ON_CIRCLE"})
     ok = on == n and r.violation_steps == 0 and r.bound_violations == 0
-    return ok, f"N={n:3d}: {on:3d} on circle by {r.t_end_s:6.0f} s, min separation {r.min_sep_m:7.1f} m"
+    ring = "ring" if seed is None else f"perturbed ring seed {seed}"
+    return ok, f"N={n:3d} {ring}: {on:3d} on circle by {r.t_end_s:6.0f} s, min separation {r.min_sep_m:7.1f} m"
 
 
 def main() -> int:
@@ -42,6 +51,8 @@ def main() -> int:
                     help="loiters planned at this fraction of omega_max (default: the law's default, 0.8; "
                          "1.0 = the paper's ideal)")
     ap.add_argument("--strategy", choices=("paper", "fast"), default="paper", help="coordination strategy")
+    ap.add_argument("--perturbed", type=int, default=0, metavar="K",
+                    help="K seeded perturbed rings per N instead of the plain ring (staggered arrivals)")
     a = ap.parse_args()
     coord = {"clearance_c": a.clearance_c, "strategy": a.strategy}
     if a.safety_distance_m is not None:
@@ -50,14 +61,20 @@ def main() -> int:
         coord["nominal_turn_fraction"] = a.nominal_turn_fraction
     params = LawParams.from_dicts(AIRFRAME, {"radius_m": 1000.0}, coord)
     best = 1
+    if a.perturbed < 0:
+        ap.error("--perturbed: must be >= 0 (0 = the plain ring)")
     for n in range(2, a.n_max + 1):
-        ok, line = trial(n, params, a.t_max_s)
-        print(line + ("" if ok else "   <- fails"), flush=True)
+        ok = True
+        for seed in (range(a.perturbed) if a.perturbed else [None]):
+            good, line = trial(n, params, a.t_max_s, seed)
+            print(line + ("" if good else "   <- fails"), flush=True)
+            ok = ok and good
         if not ok:
             break
         best = n
     print(f"N_max = {best} (c = {a.clearance_c:g}, safety distance {params.safety_distance_m:g} m, "
-          f"strategy {a.strategy})")
+          f"strategy {a.strategy}, {f'{a.perturbed} perturbed rings per N' if a.perturbed else 'plain ring'}, "
+          f"clearance capacity {clearance_n_max(params)})")
     return 0
 
 

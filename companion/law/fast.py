@@ -1,5 +1,5 @@
 """The ``fast`` coordination strategy (issue 12): the paper's law, with its geometry and its safety
-gates kept, made faster by four rules. Pure like :mod:`companion.law` (no I/O, no clock).
+gates kept, made faster by six rules. Pure like :mod:`companion.law` (no I/O, no clock).
 
 ``CoordinationLaw(uav_id, params)`` returns a :class:`FastLaw` when ``coordination.strategy`` is
 ``fast``. The rules (README "The `fast` strategy" gives each and why it is safe):
@@ -83,6 +83,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
         self._v_max = a.v_max_mps
         self._v_min = a.v_min_mps
         self._v_arc = max(a.v_c_mps, min(a.v_max_mps, k.fast_arc_turn_fraction * a.omega_max_radps * params.r_l_m))
+        self._arc_v = self._v_arc             # the paper's decision (fsm._decide) dates the slot at this speed
         s = params.safety_distance_m
         # two right loiter circles begun this far apart on one line are disjoint by s (rule 4)
         self._follow_gap_m = 2.0 * params.r_l_m + 2.0 * s + k.block_hysteresis_m
@@ -135,7 +136,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
                     m.leave_armed = True
             elif hit:
                 m.turn_chosen = True
-                self._fast_decide(x, y, t_s, "leave point reached")
+                self._decide(x, y, t_s, self._peers, "leave point reached")
                 return self._command(x, y, th, t_s, True)
             return self._out(self._v_arc, self._loiter_dir(x, y, th, self._own_v), transitioned)
 
@@ -144,14 +145,14 @@ class FastLaw(FastPredictions, CoordinationLaw):
             if m.turned >= TWO_PI - self.p.coordination.loop_tolerance_rad:
                 m.ca_loops += 1
                 m.turned -= TWO_PI
-                self._fast_decide(x, y, t_s, f"loop {m.ca_loops} complete", at_loop_end=True)
+                self._decide(x, y, t_s, self._peers, f"loop {m.ca_loops} complete", at_loop_end=True)
                 return self._command(x, y, th, t_s, True)
             return self._command(x, y, th, t_s, transitioned)
 
         if mode is Mode.CRUISE:
             m.anchor_x, m.anchor_y = x, y
             before = m.mode
-            self._fast_decide(x, y, t_s, None)
+            self._decide(x, y, t_s, self._peers, None)
             return self._command(x, y, th, t_s, transitioned or m.mode is not before)
 
         if mode is Mode.FINAL_APPROACH:
@@ -237,48 +238,6 @@ class FastLaw(FastPredictions, CoordinationLaw):
         return True
 
     # ------------------------------------------------------------------ decisions
-
-    def _fast_decide(self, x: float, y: float, t_s: float, why: str | None, at_loop_end: bool = False) -> None:
-        """The paper's decision (law.py ``_decide``) with rule 4 in the corridor test and the
-        final approach flown at v_arc."""
-        m = self.m
-        seen = visible(x, y, self._peers, self.p.detection_range_m, self.uav_id)
-        margin = self._hyst_m if (m.mode is Mode.COLLISION_AVOIDANCE and m.ca_cause == "corridor") else 0.0
-        if m.mode is Mode.INITIAL_LOITER or at_loop_end:
-            ax, ay = m.anchor_x, m.anchor_y
-        else:
-            ax, ay = x, y
-        at_dp = at_loop_end and m.ca_cause == "clearance"
-        blockers = self.yielding_to(ax, ay, seen, margin)
-        if blockers:
-            self._enter_ca(x, y, "corridor", blockers,
-                           f"{why + ': ' if why else ''}corridor blocked by {', '.join(map(str, blockers))}")
-            return
-        dist = math.hypot(x, y)
-        if at_dp or dist - m.lead_m <= self.p.d_dp_m + self.p.coordination.dp_tolerance_m:
-            phi = m.line_phi if math.isfinite(m.line_phi) else math.atan2(y, x)
-            alpha_arr = phi + self.p.arrival_offset_rad
-            occupied = self.occupying(alpha_arr, seen)
-            if occupied:
-                self._enter_ca(x, y, "clearance", occupied,
-                               f"decision point: clearance blocked by {', '.join(map(str, occupied))}")
-                return
-            m.mode = Mode.FINAL_APPROACH
-            m.line_phi = phi
-            m.fa_turning = False
-            m.turned = 0.0
-            m.blockers = ()
-            remaining = max(0.0, dist - self.p.d_fcp_m) + self.p.l_a_m
-            m.slot_t0 = t_s + remaining / self._v_arc
-            m.slot_alpha0 = alpha_arr
-            m.reason = f"decision point: clearance free, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
-            return
-        if m.mode is not Mode.CRUISE:
-            if not math.isfinite(m.line_phi):
-                m.line_phi = math.atan2(y, x)
-            m.mode = Mode.CRUISE
-            m.blockers = ()
-            m.reason = (why + ": " if why else "") + "corridor free: cruise"
 
     def _enter_ca(self, x: float, y: float, cause: str, blockers: list[int], reason: str) -> None:
         fresh = self.m.mode not in (Mode.INITIAL_LOITER, Mode.COLLISION_AVOIDANCE)

@@ -72,6 +72,7 @@ class CoordinationLaw(CircleFlight):
         self._block_m = 4.0 * params.r_l_m + params.safety_distance_m
         self._hyst_m = k.block_hysteresis_m
         self._own_v = self._v_c
+        self._arc_v = self._v_c               # the final approach's speed (the fast strategy's is higher)
         self._peers: Sequence[PeerState] = ()
         r_o = params.circle.radius_m
         # On the circle: closer than this to the UAV ahead, the speed is capped (v_min at the safety
@@ -293,7 +294,7 @@ class CoordinationLaw(CircleFlight):
             m.turned = 0.0
             m.blockers = ()
             remaining = max(0.0, dist - self.p.d_fcp_m) + self.p.l_a_m
-            m.slot_t0 = t_s + remaining / self._v_c
+            m.slot_t0 = t_s + remaining / self._arc_v
             m.slot_alpha0 = alpha_arr
             m.reason = f"decision point: clearance free, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
             return
