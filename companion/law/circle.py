@@ -37,6 +37,27 @@ class CircleFlight:
                 return False
         return True
 
+    def _final_step(self, x: float, y: float, dth: float) -> tuple[bool, bool]:
+        """FINAL_APPROACH: straight in to the FCP, then the final turn (its circle externally tangent
+        to the objective circle) until ``psi`` is turned. Returns (the turn began, arrived: ON_CIRCLE)."""
+        m = self.m
+        if not m.fa_turning:
+            if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
+                m.fa_turning = True
+                m.turned = 0.0
+                ph, r_l = m.line_phi, self.p.r_l_m
+                m.loiter_cx = self.p.d_fcp_m * math.cos(ph) - r_l * math.sin(ph)
+                m.loiter_cy = self.p.d_fcp_m * math.sin(ph) + r_l * math.cos(ph)
+                m.reason = "final cruise point reached: final turn"
+                return True, False
+            return False, False
+        m.turned += dth
+        if m.turned >= self.p.psi_rad - self.p.coordination.loop_tolerance_rad:
+            m.mode = _ON_CIRCLE
+            m.reason = "arrival point reached"
+            return False, True
+        return False, False
+
     def _gap_ahead_m(self, x: float, y: float, beta: float | None = None) -> float:
         """Arc length to the nearest visible peer ahead on the circle (inf: none); ``beta`` is
         ``atan2(y, x)``, given when the caller has it."""

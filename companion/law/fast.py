@@ -157,23 +157,12 @@ class FastLaw(FastPredictions, CoordinationLaw):
 
         if mode is Mode.FINAL_APPROACH:
             m.anchor_x, m.anchor_y = x, y
-            if not m.fa_turning:
-                if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
-                    m.fa_turning = True
-                    m.ccw = False
-                    m.turned = 0.0
-                    ph, r_l = m.line_phi, self.p.r_l_m
-                    m.loiter_cx = self.p.d_fcp_m * math.cos(ph) - r_l * math.sin(ph)
-                    m.loiter_cy = self.p.d_fcp_m * math.sin(ph) + r_l * math.cos(ph)
-                    m.reason = "final cruise point reached: final turn"
-                    transitioned = True
-            else:
-                m.turned += dth
-                if m.turned >= self.p.psi_rad - self.p.coordination.loop_tolerance_rad:
-                    m.mode = Mode.ON_CIRCLE
-                    m.reason = "arrival point reached"
-                    return self._command(x, y, th, t_s, True)
-            return self._command(x, y, th, t_s, transitioned)
+            began, arrived = self._final_step(x, y, dth)
+            if arrived:
+                return self._command(x, y, th, t_s, True)
+            if began:
+                m.ccw = False       # the final turn is a right turn
+            return self._command(x, y, th, t_s, transitioned or began)
 
         return self._command(x, y, th, t_s, transitioned)  # ON_CIRCLE
 

@@ -167,22 +167,10 @@ class CoordinationLaw(CircleFlight):
 
         if mode is _FINAL_APPROACH:
             m.anchor_x, m.anchor_y = x, y
-            if not m.fa_turning:
-                if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
-                    m.fa_turning = True
-                    m.turned = 0.0
-                    # the final turn's circle: externally tangent to the objective circle
-                    ph, r_l = m.line_phi, self.p.r_l_m
-                    m.loiter_cx = self.p.d_fcp_m * math.cos(ph) - r_l * math.sin(ph)
-                    m.loiter_cy = self.p.d_fcp_m * math.sin(ph) + r_l * math.cos(ph)
-                    m.reason = "final cruise point reached: final turn"
-                    transitioned = True
-            else:
-                m.turned += dth
-                if m.turned >= self.p.psi_rad - self.p.coordination.loop_tolerance_rad:
-                    m.mode = _ON_CIRCLE
-                    m.reason = "arrival point reached"
-                    return self._command(x, y, th, t_s, True)
+            began, arrived = self._final_step(x, y, dth)
+            if arrived:
+                return self._command(x, y, th, t_s, True)
+            transitioned = transitioned or began
             return self._command(x, y, th, t_s, transitioned)
 
         return self._command(x, y, th, t_s, transitioned)  # ON_CIRCLE
