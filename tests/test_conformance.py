@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import os
-import random
 import shutil
 import signal
 import socket
@@ -528,26 +527,16 @@ def imitation_answers():
     return a
 
 
-def _ports_free(instance: int) -> bool:
-    for kind, port in ((socket.SOCK_STREAM, 5760), (socket.SOCK_STREAM, 5762), (socket.SOCK_STREAM, 5763),
-                       (socket.SOCK_DGRAM, 5501), (socket.SOCK_DGRAM, 9002), (socket.SOCK_DGRAM, 9003)):
-        with socket.socket(socket.AF_INET, kind) as s:
-            try:
-                s.bind(("127.0.0.1", port + 10 * instance))
-            except OSError:
-                return False
-    return True
-
-
 def launch_arduplane(binary: str, workdir: Path, sysid: int, speedup: float):
-    """Start the real ArduPlane SITL (``--model plane``) in ``workdir``; (process, SERIAL0 TCP port)."""
-    rng = random.Random(os.getpid() ^ int(time.time()))
-    for _ in range(100):
-        instance = rng.randrange(40, 350)
-        if _ports_free(instance):
-            break
-    else:
-        pytest.skip("no free ArduPilot SITL instance ports")
+    """Start the real ArduPlane SITL (``--model plane``) in ``workdir``; (process, SERIAL0 TCP port).
+    The instance number comes from the launcher's lock-held block of free ones (below 250: arduplane
+    keeps it in 8 bits, and -I 285 ran as 29, on ports the test did not wait on)."""
+    from sitl.ardupilot.launcher import InstanceBlock
+    try:
+        block = InstanceBlock(1)
+    except RuntimeError as exc:
+        pytest.skip(str(exc))
+    instance = block.base
     parm = Path(binary).with_name("plane.parm")
     defaults = workdir / "conformance.parm"
     text = parm.read_text() if parm.is_file() else ""
@@ -557,6 +546,7 @@ def launch_arduplane(binary: str, workdir: Path, sysid: int, speedup: float):
     log = open(workdir / "arduplane.log", "w")
     proc = subprocess.Popen(cmd, cwd=workdir, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     log.close()
+    proc.instance_block = block          # held (lock files) while the process lives; stop_process frees it
     return proc, 5760 + 10 * instance
 
 
@@ -575,6 +565,9 @@ def stop_process(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
             except ProcessLookupError:
                 pass
             proc.wait(timeout=5)
+    block = getattr(proc, "instance_block", None)
+    if block is not None:
+        block.release()
 
 
 def _arduplane_binary() -> str:
