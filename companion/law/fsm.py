@@ -72,6 +72,7 @@ class CoordinationLaw(CircleFlight):
         self._block_m = 4.0 * params.r_l_m + params.safety_distance_m
         self._hyst_m = k.block_hysteresis_m
         self._own_v = self._v_c
+        self._arc_v = self._v_c               # the final approach's speed (the fast strategy's is higher)
         self._peers: Sequence[PeerState] = ()
         r_o = params.circle.radius_m
         # On the circle: closer than this to the UAV ahead, the speed is capped (v_min at the safety
@@ -93,6 +94,8 @@ class CoordinationLaw(CircleFlight):
         self._k_heading = k.k_heading_radps
         self._line_gain_per_m = k.line_gain_per_m
         self._range2_m2 = params.detection_range_m ** 2
+        self._even = k.spacing == "even"
+        self._even_arc = 2.0 * math.asin(min(1.0, params.detection_range_m / (2.0 * r_o)))
 
     # ------------------------------------------------------------------ memory
 
@@ -164,22 +167,10 @@ class CoordinationLaw(CircleFlight):
 
         if mode is _FINAL_APPROACH:
             m.anchor_x, m.anchor_y = x, y
-            if not m.fa_turning:
-                if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
-                    m.fa_turning = True
-                    m.turned = 0.0
-                    # the final turn's circle: externally tangent to the objective circle
-                    ph, r_l = m.line_phi, self.p.r_l_m
-                    m.loiter_cx = self.p.d_fcp_m * math.cos(ph) - r_l * math.sin(ph)
-                    m.loiter_cy = self.p.d_fcp_m * math.sin(ph) + r_l * math.cos(ph)
-                    m.reason = "final cruise point reached: final turn"
-                    transitioned = True
-            else:
-                m.turned += dth
-                if m.turned >= self.p.psi_rad - self.p.coordination.loop_tolerance_rad:
-                    m.mode = _ON_CIRCLE
-                    m.reason = "arrival point reached"
-                    return self._command(x, y, th, t_s, True)
+            began, arrived = self._final_step(x, y, dth)
+            if arrived:
+                return self._command(x, y, th, t_s, True)
+            transitioned = transitioned or began
             return self._command(x, y, th, t_s, transitioned)
 
         return self._command(x, y, th, t_s, transitioned)  # ON_CIRCLE
@@ -291,7 +282,7 @@ class CoordinationLaw(CircleFlight):
             m.turned = 0.0
             m.blockers = ()
             remaining = max(0.0, dist - self.p.d_fcp_m) + self.p.l_a_m
-            m.slot_t0 = t_s + remaining / self._v_c
+            m.slot_t0 = t_s + remaining / self._arc_v
             m.slot_alpha0 = alpha_arr
             m.reason = f"decision point: clearance free, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
             return
