@@ -171,6 +171,12 @@ class FastPredictions:
     def _cruise_speed(self, x: float, y: float) -> float:
         d_go = math.hypot(x, y) - self.p.d_dp_m - self.p.coordination.dp_tolerance_m
         v = self._fastest_free(d_go, self._v_max, self._v_min) if d_go > 0.0 else self._v_max
+        if d_go < self.p.r_l_m:
+            # the last R_l before the Decision Point at no more than the loop's speed: a refusal there
+            # loops on the R_l ground circle whose inner edge is only s outside the objective circle,
+            # and an airframe still at v_max turns wider than R_l even at omega_max (ArduPlane came in
+            # at 23.5 m/s and cut 2.9 m inside R_o + s, 7.8 m from a UAV on the circle, s = 10 m)
+            v = min(v, self._v_arc)
         return self._follow_cap(v)
 
     def _loop_speed(self) -> float:
