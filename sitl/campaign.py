@@ -192,6 +192,9 @@ def add_arguments(p) -> None:
     p.add_argument("--strategy", help="coordination strategy, or a sweep a,b: paper, fast; default paper")
     p.add_argument("--spacing", help="coordination.spacing of every swarm: slots (default) or even (acts once all "
                                      "are on the circle: give a --settle-s to fly it)")
+    p.add_argument("--fast-arc-turn-fraction", dest="fast_arc_turn_fraction",
+                   help="fast's loiters and final arc at the speed turning at this fraction of omega_max; default "
+                        "0.8, the law's (0.96 leaves too little authority for a real airframe: ideal kinematics only)")
     p.add_argument("--settle-s", dest="settle_s", help="fly on this long after all are on the circle; default 60")
     p.add_argument("--n-frac-cap", dest="n_frac_cap", help="N at most this fraction of the capacity; default 0.6")
     p.add_argument("--dt-turn-rad", dest="dt_turn_rad", help="step as turn per step: dt = this / omega_max; default 0.02")
@@ -299,7 +302,8 @@ def run(args) -> int:
                    nmax=nmax, spec={k: (list(v) if isinstance(v, tuple) else v) for k, v in spec.params.items()},
                    settings={"runs": spec.runs, "seed": spec.seed, "n_frac_cap": spec.n_frac_cap,
                              "dt_turn_rad": spec.dt_turn_rad, "t_max_s": spec.t_max_s, "settle_s": spec.settle_s,
-                             "stall_loops": spec.stall_loops})
+                             "stall_loops": spec.stall_loops, "spacing": spec.spacing,
+                             "fast_arc_turn_fraction": spec.fast_arc_turn_fraction})
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if not args.no_plots:
         plot(out, rows, nmax)

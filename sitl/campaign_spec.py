@@ -37,6 +37,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "stall_loops": 20.0,
     "nmax_c": [],                # c values for the ring N_max (tools/nmax.py's method); [] = skip
     "spacing": "slots",          # coordination.spacing of every swarm: slots | even (acts once all are on)
+    "fast_arc_turn_fraction": 0.8,   # fast's loiters and final arc turn at this fraction of omega_max
 }
 INT_KEYS = {"n", "runs", "seed"}
 COLUMNS = ("case", "seed", "strategy", "n", "radius_m", "v_c_mps", "v_min_mps", "v_max_mps", "omega_max_radps",
@@ -70,6 +71,7 @@ class Spec:
     stall_loops: float = 20.0
     nmax_c: tuple[float, ...] = ()
     spacing: str = "slots"
+    fast_arc_turn_fraction: float = 0.8
     source: dict = field(default_factory=dict)
 
     def sweeps(self) -> list[dict[str, Any]]:
@@ -164,6 +166,9 @@ def make_spec(data: Any, source: str = "spec") -> Spec:
             lo = v[0] if isinstance(v, tuple) else v
             if lo < 2:
                 raise ConfigError(k, f"a swarm needs at least 2 UAVs, got {v!r}", "write e.g. 2-12")
+    if not run["fast_arc_turn_fraction"] <= 1.0:
+        raise ConfigError("fast_arc_turn_fraction", f"must be in (0, 1] (a fraction of omega_max), got "
+                          f"{run['fast_arc_turn_fraction']:g}", "write 0.8 (the law's default) or 0.96 (ideal kinematics)")
     if not 0.0 < run["n_frac_cap"] <= 1.0:
         raise ConfigError("n_frac_cap", f"must be in (0, 1], got {run['n_frac_cap']:g}", "write e.g. 0.6")
     return Spec(params=params, **run, source=dict(raw) if isinstance(raw, dict) else {})
@@ -186,7 +191,8 @@ def law_params(case: dict) -> LawParams:
         {"radius_m": case["radius_m"]},
         {"clearance_c": case["clearance_c"], "safety_distance_m": case["safety_distance_m"],
          "strategy": case["strategy"] if isinstance(case.get("strategy"), str) else "paper",
-         "spacing": case.get("spacing", "slots")})
+         "spacing": case.get("spacing", "slots"),
+         "fast_arc_turn_fraction": case.get("fast_arc_turn_fraction", 0.8)})
 
 
 def _draw(rng: random.Random, key: str, v: Any) -> Any:
@@ -234,7 +240,8 @@ def make_cases(spec: Spec) -> list[dict]:
                                   "circle's capacity", "lower n, raise radius_m or n_frac_cap")
             case["seed"] = rng.randrange(2 ** 31)
             case.update(dt_turn_rad=spec.dt_turn_rad, t_max_s=spec.t_max_s, settle_s=spec.settle_s,
-                        stall_loops=spec.stall_loops, spacing=spec.spacing)
+                        stall_loops=spec.stall_loops, spacing=spec.spacing,
+                        fast_arc_turn_fraction=spec.fast_arc_turn_fraction)
             # each swarm once per strategy listed: the same parameters and starts, consecutive cases
             strategies = spec.params["strategy"]
             for st in (strategies if isinstance(strategies, list) else [strategies]):

@@ -71,7 +71,7 @@ def for_airframe(sc: Scenario) -> Scenario:
     """The scenario with loiters planned at no more than ``AIRFRAME_TURN_FRACTION`` of omega_max
     (a scenario written for the ideal kinematics, like the paper's, plans at omega_max), and the
     ``fast`` strategy's loiters and final arc flown no faster than turns at that fraction
-    (``fast_arc_turn_fraction``, default 0.96: 4 % of omega_max left to hold a ground circle, so on
+    (``fast_arc_turn_fraction``; at 0.96, 4 % of omega_max left to hold a ground circle, on
     JSBSim and ArduPlane its loiters drifted out by up to 28 m without wind and 61 m in 4 m/s of
     wind, beyond the s + hysteresis its start-turn and looping-peer rules keep from them)."""
     k = sc.params.coordination

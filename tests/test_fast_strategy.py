@@ -54,7 +54,7 @@ def test_three_uavs_on_one_radial_line_follow_instead_of_yielding():
     fast, r_fast = _fly(line, "fast")
     assert len(_loops(paper, "corridor")) >= 2
     assert _loops(fast) == []
-    assert r_fast < 1.05 < r_paper
+    assert r_fast < 1.15 < r_paper          # 1.09: the final arcs at v_c (fast_arc_turn_fraction 0.8)
     assert fast.min_sep_m > 2.0 * _params("fast").r_l_m
 
 
@@ -66,7 +66,7 @@ def test_the_start_turn_is_the_shorter_one():
     fast, r_fast = _fly(start, "fast")
     assert any("left turn" in t.reason for t in fast.transitions)
     assert not any("left turn" in t.reason for t in paper.transitions)
-    assert r_fast < 1.03 and r_paper > 1.4
+    assert r_fast < 1.1 and r_paper > 1.4     # 1.06: the final arc at v_c (fast_arc_turn_fraction 0.8)
 
 
 def test_a_uav_the_paper_refuses_at_the_decision_point_chooses_its_speed_instead():
@@ -117,7 +117,7 @@ def test_left_loiter_geometry():
 def test_speeds_stay_in_the_bounds_and_loiters_use_the_arc_speed():
     p = _params("fast")
     law = CoordinationLaw(1, p)
-    assert law._v_arc == pytest.approx(min(12.0, 0.96 * 0.1 * p.r_l_m))
+    assert law._v_arc == pytest.approx(max(10.0, min(12.0, 0.8 * 0.1 * p.r_l_m)))
     c = law.update(OwnState(3000.0, 0.0, math.radians(100.0), 10.0), [], 0.0)
     assert c.mode is Mode.INITIAL_LOITER and 8.0 <= c.v_mps <= 12.0 and abs(c.omega_radps) <= 0.1
 

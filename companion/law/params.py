@@ -206,8 +206,11 @@ class Coordination:
     #: turn, following on a shared corridor, speed chosen to meet a free slot; README "The law")
     strategy: str = "paper"
     #: ``fast`` only: loiters and the final arc (radius R_l) are flown at the speed that turns at
-    #: this fraction of omega_max, at most v_max (and never below v_c)
-    fast_arc_turn_fraction: float = 0.96
+    #: this fraction of omega_max, at most v_max (and never below v_c). The default keeps 20 % of the
+    #: turn rate to hold the ground circle, as nominal_turn_fraction does: at 0.96 (4 % left) loiters
+    #: drifted out 28 m on ArduPlane and 61 m on JSBSim in 4 m/s of wind. 0.96 suits the ideal
+    #: kinematics (a campaign) only.
+    fast_arc_turn_fraction: float = 0.8
     #: on the circle: ``slots`` (each UAV keeps the slot it arrived in, the paper's) or ``even`` (once
     #: every peer in view is on the circle, each UAV steers to the middle of its neighbours ahead and
     #: behind, so the swarm spreads evenly; README "Even spacing")
@@ -229,7 +232,7 @@ class Coordination:
         if out.fast_arc_turn_fraction > 1.0:
             raise ConfigError(f"{path}.fast_arc_turn_fraction",
                               f"must be in (0, 1] (a fraction of omega_max), got {out.fast_arc_turn_fraction:g}",
-                              "use 0.96, or lower to keep more turn authority")
+                              "use 0.8 (20 % of the turn rate kept to hold the circle), 0.96 on the ideal kinematics only")
         if out.clearance_c <= 1.0:
             raise ConfigError(f"{path}.clearance_c", f"must be > 1 (the paper's condition), got {out.clearance_c:g}",
                               "use 2.0, the paper's conservative value")
