@@ -96,6 +96,20 @@ def test_engagement_rules():
     assert not e2.operator_left
 
 
+def test_an_engaged_aircraft_below_the_floor_is_handed_back():
+    """Engaged and down near home's height while the autopilot still says "in the air" (a starved PX4
+    SIH plane flew on at 0.5 m for 13 min): stop commanding; engage again only from twice the floor."""
+    e = Engagement()
+    assert e.update(_state(mode="OFFBOARD", guided=True)) is Action.ENGAGE
+    assert e.update(_state(mode="OFFBOARD", guided=True, rel_alt_m=12.0)) is Action.NONE
+    assert e.update(_state(mode="OFFBOARD", guided=True, rel_alt_m=0.5)) is Action.DISENGAGE
+    assert "floor" in e.reason and not e.operator_left
+    assert e.update(_state(mode="OFFBOARD", guided=True, rel_alt_m=0.5)) is Action.NONE
+    assert e.update(_state(mode="OFFBOARD", guided=True, rel_alt_m=4.0)) is Action.NONE     # below 2 x floor
+    assert e.update(_state(mode="OFFBOARD", guided=True, rel_alt_m=20.0)) is Action.ENGAGE
+    assert e.update(_state(mode="OFFBOARD", guided=True, rel_alt_m=float("nan"))) is Action.DISENGAGE
+
+
 def test_loiter_radius_error_from_a_flown_path():
     from sitl.px4.demo import loiter_errors
     rows = []

@@ -200,6 +200,10 @@ class Engagement:
     wait_climb_out: bool = True
     #: the request waits until the aircraft is this high above home and out of any takeoff mode
     min_rel_alt_m: float = 10.0
+    #: engaged and this low above home, the companion stops commanding: an aircraft that low while
+    #: the law flies it at the mission height is failing (a PX4 SIH plane starved under load flew on
+    #: at 0.5 m for 13 minutes while its autopilot still said "in the air"); engaging needs twice this
+    floor_rel_alt_m: float = 3.0
     engaged: bool = False
     requested: bool = False
     operator_left: bool = False
@@ -208,22 +212,27 @@ class Engagement:
     def update(self, s: AutopilotState, ready: bool = True) -> Action:
         airborne = s.armed and s.in_air
         if self.engaged:
-            if s.guided and airborne:
+            low = not s.rel_alt_m >= self.floor_rel_alt_m       # NaN counts as low
+            if s.guided and airborne and not low:
                 return Action.NONE
             self.engaged = False
             if not s.guided:
                 self.operator_left = True
                 self.reason = f"autopilot left the guided mode (now {s.mode}): never re-requested"
+            elif low and airborne:
+                self.reason = (f"{s.rel_alt_m:.1f} m above home while engaged (floor {self.floor_rel_alt_m:g} m): "
+                               "stopped commanding, the aircraft is the autopilot's")
             else:
                 self.reason = "disarmed" if not s.armed else "no longer in the air"
             return Action.DISENGAGE
-        if s.guided and airborne:
+        if s.guided and airborne and s.rel_alt_m >= 2.0 * self.floor_rel_alt_m:
             self.engaged = True
             self.reason = (f"{s.mode} requested (--engage) and granted" if self.requested
                            else f"operator selected {s.mode}")
             return Action.ENGAGE
         if s.guided:
-            self.reason = "in the guided mode but " + ("not armed" if not s.armed else "not in the air")
+            self.reason = "in the guided mode but " + ("not armed" if not s.armed else "not in the air" if not s.in_air
+                                                      else f"only {s.rel_alt_m:.1f} m above home")
             return Action.NONE
         if self.requested and not self.operator_left and not s.guided:
             # asked already; a refusal or an operator's choice is respected, never overridden
