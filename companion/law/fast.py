@@ -32,7 +32,7 @@ from typing import Sequence
 from .geometry import TWO_PI, corridor_segment, dist_point_segment, leave_point, wrap_2pi, wrap_pi
 from .fast_rules import FastPredictions
 from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
-from .state import NAN, Memory, priority_key, visible
+from .state import NAN, Memory, visible
 from .params import LawParams
 from .types import Command, Mode, OwnState, PeerState
 
@@ -235,35 +235,19 @@ class FastLaw(FastPredictions, CoordinationLaw):
             self.m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
 
     def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
-        """The paper's yielding rule, except that a peer followed on the corridor (rule 4) never blocks."""
-        d_fcp = self.p.d_fcp_m
-        thr = self._block_m + margin_m
-        mine = corridor_segment(ax, ay, d_fcp)
-        my_key = None
-        out = []
-        follow = []
-        for j in seen:
-            if j.mode is Mode.ON_CIRCLE:
-                continue
-            jx, jy = j.anchor_x_m, j.anchor_y_m
-            if not (math.isfinite(jx) and math.isfinite(jy)):
-                continue
-            if dist_point_segment(jx, jy, *mine) >= thr:
-                continue
-            if self._followable(ax, ay, j):
-                follow.append(j.uav_id)
-                continue
-            if self._passes_clear(ax, ay, j) or self._clear_of_loiter(ax, ay, j):
-                continue
-            theirs = corridor_segment(jx, jy, d_fcp)
-            if dist_point_segment(ax, ay, *theirs) < thr:
-                if my_key is None:
-                    my_key = priority_key(ax, ay, self.uav_id, self.p.coordination.doc_tie_m)
-                if priority_key(jx, jy, j.uav_id, self.p.coordination.doc_tie_m) > my_key:
-                    continue
-            out.append(j.uav_id)
-        self.m.following = tuple(follow) if not out else ()
+        """The paper's yielding rule (its exemptions: :meth:`_exempt`); the peers followed are kept."""
+        self._follow: list[int] = []
+        out = super().yielding_to(ax, ay, seen, margin_m)
+        self.m.following = tuple(self._follow) if not out else ()
         return out
+
+    def _exempt(self, ax: float, ay: float, j: PeerState) -> bool:
+        """Rules 4-6: a peer followed on the corridor, one predicted to pass clear, or one looping on a
+        circle our path keeps clear of does not block."""
+        if self._followable(ax, ay, j):
+            self._follow.append(j.uav_id)
+            return True
+        return self._passes_clear(ax, ay, j) or self._clear_of_loiter(ax, ay, j)
 
     def _followable(self, ax: float, ay: float, j: PeerState) -> bool:
         """Rule 4: j flies straight in ahead of us on our radial line (or is in its final approach

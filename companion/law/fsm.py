@@ -329,7 +329,7 @@ class CoordinationLaw(CircleFlight):
             jx, jy = j.anchor_x_m, j.anchor_y_m
             if not (math.isfinite(jx) and math.isfinite(jy)):
                 continue
-            if dist_point_segment(jx, jy, *mine) >= thr:
+            if dist_point_segment(jx, jy, *mine) >= thr or self._exempt(ax, ay, j):
                 continue
             theirs = corridor_segment(jx, jy, d_fcp)
             if dist_point_segment(ax, ay, *theirs) < thr:
@@ -339,6 +339,10 @@ class CoordinationLaw(CircleFlight):
                     continue  # mutual block and we have priority: j yields
             out.append(j.uav_id)
         return out
+
+    def _exempt(self, ax: float, ay: float, j: PeerState) -> bool:
+        """A peer near our corridor that does not block anyway (the paper's rule: none; fast's rules 4-6)."""
+        return False
 
     def occupying(self, alpha_arr: float, seen: Sequence[PeerState]) -> list[int]:
         """Ids of the peers in the clearance arc ``[alpha_arr - (c l_a + s)/R_o, alpha_arr]``.
