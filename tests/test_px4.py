@@ -234,8 +234,10 @@ def test_lateral_acceleration_sign_on_the_real_binary(aircraft):
                 if st.t_s >= t_end:
                     break
                 ned = ap.local_ned(st)
+                # the point ahead along the tangent, as the backend sends it: a point at the aircraft
+                # counts as reached and PX4 loiters round it (CI: -0.126 rad/s both ways, PX4's loiter)
                 pos, vel, acc = path_setpoint(ned[0], ned[1], ned[2] + st.rel_alt_m - 50.0, st.course_rad,
-                                              st.ground_speed_mps, omega, mirrored)
+                                              st.ground_speed_mps, omega, mirrored, ap.lookahead_m)
                 from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
                 ap._loop.call(ap._offboard.set_position_velocity_acceleration_ned(
                     PositionNedYaw(*pos, 0.0), VelocityNedYaw(*vel, 0.0), AccelerationNed(*acc)), 2.0)
