@@ -66,7 +66,7 @@ class Swarm:
         return self.out / f"uav{uav_id}"
 
     def start(self) -> "Swarm":
-        from .ardupilot.launcher import die_with_parent
+        from .procs import die_with_parent
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         rlog = open(self.out / "radio.log", "w")
         self._logs.append(rlog)
@@ -99,7 +99,7 @@ class Swarm:
         cmd = [sys.executable, "-m", module, "--config", str(self.swarm_file), "--id", str(uid),
                "--autopilot", self.autopilot_uris[uid], "--log-dir", str(d), *(["--engage"] if self.engage else []),
                *(extra or [])]
-        from .ardupilot.launcher import die_with_parent    # no orphan companion if the demo is killed
+        from .procs import die_with_parent    # no orphan companion if the demo is killed
         p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, preexec_fn=die_with_parent)
         self.procs[uid] = p
         return p

@@ -168,6 +168,8 @@ CASES = [
     ("an-bad-json", ["analyze", "{d}/badjson"], "not JSON"),
     ("an-typed", ["analyze", "{d}/typed"], "inputs.jsonl"),
     ("an-no-logs", ["analyze", "{d}/nothing"], "nothing"),
+    ("an-ulog-not-id-path", ["analyze", "{d}/log", "--ulog", "flight.ulg"], "--ulog"),
+    ("an-ulog-missing", ["analyze", "{d}/log", "--ulog", "1={d}/none.ulg"], "--ulog"),
     # ---- replay
     ("rep-binary", ["replay", "{d}/log"], "UTF-8"),
     ("rep-bad-json", ["replay", "{d}/badjson"], "not JSON"),

@@ -69,3 +69,18 @@ def test_that_replay_and_analyze_refuse_a_directory_without_logs(tmp_path):
     for cmd in ("replay", "analyze"):
         r = orbit(cmd, str(tmp_path))
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_that_analyze_refuses_a_ulog_that_is_not_one_or_of_an_unknown_uav(recorded_demo, tmp_path):
+    """--ulog ID=PATH: a file that is not a PX4 ULog, or a UAV with no companion log, is bad input
+    (exit 2, one line naming --ulog), not a crash."""
+    out, _ = recorded_demo
+    junk, torn = tmp_path / "junk.ulg", tmp_path / "torn.ulg"
+    junk.write_bytes(b"not a flight log\n" * 64)
+    torn.write_bytes(b"ULog\x01\x12\x35" + bytes(range(256)) * 4)      # the magic, then nothing PX4 wrote
+    for uid, f in (("1", junk), ("2", torn), ("7", junk)):
+        a = orbit("analyze", str(out), "--ulog", f"{uid}={f}", "--out", str(tmp_path / uid), "--no-plots",
+                  "--quiet")
+        assert a.returncode == 2, a.stdout + a.stderr
+        line = a.stderr.strip()
+        assert len(line.splitlines()) == 1 and "--ulog" in line and "Traceback" not in a.stderr

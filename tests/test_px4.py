@@ -181,7 +181,7 @@ def aircraft(tmp_path_factory):
     inst = Px4Instance(find_px4(PX4), INSTANCE, work / "px4", 47.397742, 8.545594, SPEED).start()
     gcs = GcsLink(inst)
     try:
-        gcs.take_off(50.0, 240.0)
+        gcs.take_off(50.0, 240.0, trim_mps=12.0)     # v_c of _swarm_file's airframe
         assert _wait(lambda: gcs.mode() == "AUTO.LOITER" and gcs.snapshot().rel_alt_m > 35, 200.0), gcs.mode()
         yield inst, gcs, work
     finally:
@@ -326,6 +326,17 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
     assert rep["setpoint_lag"] is None and rep["autopilot"]["autopilot"] == "px4"
     assert rep["autopilot"]["setpoints_sent"] > 100 and rep["autopilot"]["com_of_loss_t_s"] == pytest.approx(0.5 * SPEED)
     assert "PX4 offboard:" in r.stdout and "COM_OBL_RC_ACT" in r.stdout
+    # ... and PX4's own flight log (ULog) of this flight: how TECS and the roll loop flew the setpoints.
+    # FW_AIRSPD_TRIM = v_c (the harness sets it) keeps TECS off full throttle; the SIH default 15 m/s did not
+    ulg = sorted((work / "px4" / "rootfs" / "log").glob("*/*.ulg"))[-1]
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "analyze", str(d), "--ulog", f"{inst.sysid}={ulg}",
+                        "--out", str(work / "an2"), "--no-plots", "--quiet"], capture_output=True, text=True, timeout=180)
+    print(r.stdout[-1500:])
+    lg = json.loads((work / "an2" / "analysis.json").read_text())["uavs"][str(inst.sysid)]["px4_log"]
+    assert lg["fw_airspd_trim_mps"] == pytest.approx(12.0) and lg["offboard_s"] > 20.0
+    assert lg["throttle_saturated_fraction"] < 0.1 and lg["height_below_sp_max_m"] < 10.0
+    assert 0.0 <= lg["roll_lag"]["lag_s"] < 2.0 and "PX4 log: OFFBOARD" in r.stdout
+    assert not [f for f in json.loads((work / "an2" / "analysis.json").read_text())["flags"] if "TECS" in f]
 
 
 @needs_px4
@@ -440,3 +451,43 @@ def test_three_aircraft_swarm(tmp_path):
     assert s["converged"], s
     assert rc == 0
     assert s["source"] == "px4-sih+companions" and s["loiter_radius_error_max_m"] is not None
+
+
+@needs_px4
+def test_a_killed_px4_harness_leaves_no_px4_behind(tmp_path):
+    """kill -9 of `orbit sitl --autopilot px4` (no cleanup runs): its PX4 dies with it (PR_SET_PDEATHSIG)."""
+    sc = yaml.safe_load((Path(__file__).resolve().parent.parent / "sitl/px4/scenarios/px4_3uav.yaml").read_text())
+    sc["uavs"] = sc["uavs"][:1]
+    f = tmp_path / "one.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    p = subprocess.Popen([sys.executable, "-m", "companion.cli", "sitl", str(f), "--autopilot", "px4", "--px4", PX4,
+                          "--out-dir", str(tmp_path / "out")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def children():
+        out = []
+        for d in Path("/proc").iterdir():
+            try:
+                stat = (d / "stat").read_text()
+                if d.name.isdigit() and int(stat.rsplit(")", 1)[1].split()[1]) == p.pid and "px4" in stat:
+                    out.append(int(d.name))
+            except (OSError, ValueError, IndexError):
+                continue
+        return out
+
+    try:
+        kids = _wait(children, 60.0)
+        assert kids, "no PX4 started"
+        p.kill()
+        p.wait(10)
+
+        def alive(pid):       # a zombie left to a PID 1 that does not reap counts as gone
+            try:
+                return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+            except (OSError, IndexError):
+                return False
+        assert _wait(lambda: not any(alive(k) for k in kids), 10.0), [k for k in kids if alive(k)]
+    finally:
+        if p.poll() is None:
+            p.kill()
+        for k in children():
+            os.kill(k, signal.SIGKILL)

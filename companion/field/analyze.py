@@ -6,6 +6,8 @@ the same ``trajectory.csv``, ``summary.json`` and plots as ``orbit simulate``, p
   ``peer_dropped`` events) and how often each peer was in view of each law;
 - the lag from bank setpoint to the aircraft's bank (``autopilot.tlog``: SET_ATTITUDE_TARGET sent
   against ATTITUDE received, by cross-correlation);
+- for PX4, its flight log (ULog: ``--ulog ID=PATH``, or a ``*.ulg`` in the companion's log dir):
+  TECS at full throttle or in underspeed, height below the setpoint, roll lag (``px4_log``);
 - flags: separation under the safety distance, bank or speed saturation, refused commands, peers
   dropped.
 
@@ -26,6 +28,7 @@ from pathlib import Path
 
 from ..law.params import ConfigError
 from .autopilot_report import autopilot_flags, autopilot_line, autopilot_report
+from .px4_log import bank_lag, px4_log_flags, px4_log_line, px4_log_report, ulog_args
 from .replay import bad_record, params_from_log, read_jsonl
 from ..law.types import Mode
 
@@ -238,30 +241,9 @@ def setpoint_lag(c: CompanionLog) -> dict | None:
         pass
     if len(cmd) < 50 or len(att) < 50:
         return None
-    import numpy as np
-
-    t0 = max(cmd[0][0], att[0][0])
-    t1 = min(cmd[-1][0], att[-1][0])
-    if t1 - t0 < 10.0:
-        return None
-    grid = np.arange(t0, t1, 0.05)
-    ct, cv = np.array(cmd).T
-    at, av = np.array(att).T
-    ci = np.interp(grid, ct, cv)
-    ai = np.interp(grid, at, av)
-    dc, da = np.diff(ci), np.diff(ai)   # correlate changes: the law's steps, not its mean bank
-    best, lag = -np.inf, 0.0
-    for k in range(0, 61):               # 0 .. 3 s
-        a = dc[: len(dc) - k] if k else dc
-        b = da[k:]
-        if len(a) < 20:
-            break
-        s = float(np.dot(a, b))
-        if s > best:
-            best, lag = s, k * 0.05
-    err = ai - ci
-    return {"lag_s": round(lag, 2), "bank_error_rms_deg": round(math.degrees(float(np.sqrt(np.mean(err ** 2)))), 2),
-            "samples": int(len(grid))}
+    ct, cv = zip(*cmd)
+    at, av = zip(*att)
+    return bank_lag(ct, cv, at, av)
 
 
 def saturation(c: CompanionLog) -> dict:
@@ -287,6 +269,8 @@ def add_arguments(p) -> None:
     from ..argcheck import real
     p.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=0.5,
                    help="sample period of the rows built from companion logs, s (default 0.5)")
+    p.add_argument("--ulog", action="append", metavar="ID=PATH",
+                   help="a PX4 flight log (.ulg) of UAV ID; repeatable (a *.ulg in a companion's log dir is read too)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -301,9 +285,13 @@ def run(args) -> int:
         if not getattr(args, "quiet", False):
             print(f"analyze: {text}", file=sys.stderr, flush=True)
 
+    ulogs = ulog_args(getattr(args, "ulog", None))
     dirs, truth = find_logs(args.log)
     dirs.sort(key=_dir_key)
     logs = [CompanionLog(d) for d in dirs]
+    unknown = sorted(set(ulogs) - {c.uav_id for c in logs})
+    if unknown:
+        raise ConfigError("--ulog", f"UAV {unknown[0]} has no companion log here", "give --ulog ID=PATH for a UAV in LOG")
     say(f"read {len(dirs)} companion log(s){' and ' + str(truth) if truth else ''}")
     logs.sort(key=lambda c: c.uav_id)
     params = logs[0].params
@@ -345,6 +333,11 @@ def run(args) -> int:
         rep = {"timeline": timeline(c), "peers": peers_report(c, by_id, same), "setpoint_lag": setpoint_lag(c),
                "saturation": sat, "refused": [{"t": r.get("t"), "event": r["event"], "reason": r.get("reason")}
                                               for r in refused], "autopilot": autopilot_report(c.decisions)}
+        ulg = ulogs.get(c.uav_id) or next(iter(sorted(c.dir.glob("*.ulg"))), None)
+        if ulg is not None:
+            say(f"UAV {c.uav_id}: PX4 log {ulg}")
+            rep["px4_log"] = px4_log_report(ulg)
+            flags += px4_log_flags(c.uav_id, rep["px4_log"])
         report["uavs"][str(c.uav_id)] = rep
         flags += autopilot_flags(c.uav_id, rep["autopilot"])
         if refused:
@@ -372,7 +365,7 @@ def run(args) -> int:
         print(f"UAV {uid}: setpoint-to-bank lag {lag['lag_s'] if lag else '-'} s, "
               f"bank error rms {lag['bank_error_rms_deg'] if lag else '-'} deg; peers in view: {view_s}"
               + (f"; {late} late peer deliveries (host behind the sim clock, not flagged)" if late else "")
-              + autopilot_line(rep["autopilot"]))
+              + autopilot_line(rep["autopilot"]) + (px4_log_line(rep["px4_log"]) if "px4_log" in rep else ""))
     if flags:
         print("FLAGS:\n  " + "\n  ".join(flags))
         print("Next: read the flagged UAVs' decisions.jsonl around those times; replay with 'orbit replay'.")

@@ -14,7 +14,6 @@ is still running at a normal exit.
 from __future__ import annotations
 
 import atexit
-import ctypes
 import fcntl
 import os
 import random
@@ -29,24 +28,14 @@ from pathlib import Path
 
 from companion.law.params import ConfigError
 
+from ..procs import die_with_parent  # noqa: F401 - re-exported: the launchers' preexec_fn
+
 ENV_VAR = "ORBIT_ARDUPLANE"
 #: instance numbers we choose from: ports 5760+10N (TCP) stay below 9002 (the JSON port of N=0)
 #: and 9002+10N (UDP) below 11500; arduplane keeps N in 8 bits (-I 258 runs as 2)
 INSTANCE_MIN, INSTANCE_MAX = 30, 250
 
 _live: set["ArduPlaneProcess"] = set()
-
-
-try:   # loaded here, in the parent: nothing is loaded between fork and exec (threads may hold locks)
-    _prctl = ctypes.CDLL(None, use_errno=True).prctl
-except (OSError, AttributeError):
-    _prctl = None
-
-
-def die_with_parent() -> None:
-    """``preexec_fn``: the kernel SIGKILLs the child when the parent (thread) that started it dies."""
-    if _prctl is not None:
-        _prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
 
 
 def resolve_binary(path: str | None, field: str = "--arduplane") -> Path:

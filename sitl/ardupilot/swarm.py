@@ -174,7 +174,7 @@ class ArduPlaneSwarm(MonitorMixin, CommandsMixin):
         spec_file = self.out_dir / "physics.json"
         spec_file.write_text(json.dumps(cfg, indent=1))
         self._phys_log = open(self.out_dir / "physics.log", "w")
-        from .launcher import die_with_parent
+        from ..procs import die_with_parent
         self.physics = subprocess.Popen([sys.executable, "-m", "sitl.ardupilot.physics", str(spec_file)],
                                         stdout=self._phys_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                         preexec_fn=die_with_parent, env=dict(os.environ, PYTHONUNBUFFERED="1"))

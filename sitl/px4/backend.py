@@ -101,7 +101,7 @@ class Px4Backend:
 
             def one(g):
                 try:
-                    g.take_off(self.sc.mission_alt_m, 240.0)
+                    g.take_off(self.sc.mission_alt_m, 240.0, trim_mps=self.sc.params.airframe.v_c_mps)
                 except Exception as exc:  # noqa: BLE001
                     errors.append(f"UAV {g.sysid}: {exc}")
 

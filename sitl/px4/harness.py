@@ -32,6 +32,8 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.law.types import Mode  # noqa: E402
 
+from ..procs import die_with_parent  # noqa: E402
+
 OFFBOARD_PORT_REMOTE, OFFBOARD_PORT_LOCAL, GCS_PORT_LOCAL = 14540, 14580, 18570
 GCS_SYSID = 255
 MODE_NAMES = {int(m): m.name for m in Mode}
@@ -103,7 +105,7 @@ class Px4Instance:
         self._log = open(self.workdir.parent / f"px4_{self.index}.log", "w")
         self.proc = subprocess.Popen([str(self.launcher), str(self.index), str(self.workdir)], stdout=self._log,
                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                                     start_new_session=True)
+                                     start_new_session=True, preexec_fn=die_with_parent)
         return self
 
     def alive(self) -> bool:
@@ -165,6 +167,7 @@ class GcsLink:
         self.truth = Truth()
         self.acks: dict[int, int] = {}
         self.texts: list[str] = []
+        self.params: dict[str, float] = {}
         self._lock = threading.Lock()
         self._stop = False
         self._thread = threading.Thread(target=self._run, daemon=True, name=f"gcs{inst.index}")
@@ -203,6 +206,9 @@ class GcsLink:
                     self.acks[m.command] = m.result
                 elif t == "STATUSTEXT":
                     self.texts.append(m.text)
+                elif t == "PARAM_VALUE":
+                    pid = m.param_id if isinstance(m.param_id, str) else m.param_id.decode(errors="replace")
+                    self.params[pid.rstrip("\x00")] = float(m.param_value)
 
     def snapshot(self) -> Truth:
         with self._lock:
@@ -228,9 +234,31 @@ class GcsLink:
         """DO_SET_MODE with PX4's custom main/sub mode (e.g. 4, 3 = AUTO.LOITER): the operator."""
         return self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main_mode, sub_mode)
 
-    def take_off(self, alt_m: float, timeout_s: float) -> None:
+    def set_param(self, name: str, value: float, timeout_s: float = 10.0) -> None:
+        """PARAM_SET of a REAL32 parameter, re-sent until PX4 echoes the value (PARAM_VALUE)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            with self._lock:
+                self.params.pop(name, None)
+            self.conn.mav.param_set_send(self.sysid, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
+            t_resend = time.monotonic() + 1.0
+            while time.monotonic() < t_resend:
+                with self._lock:
+                    got = self.params.get(name)
+                if got is not None and abs(got - value) < 1e-3:
+                    return
+                time.sleep(0.05)
+        raise TimeoutError(f"PX4 {self.sysid}: {name} = {value:g} not confirmed")
+
+    def take_off(self, alt_m: float, timeout_s: float, trim_mps: float | None = None) -> None:
         """Arm (retried while PX4 refuses: its estimator settles ~35 s), then a runway takeoff to
-        ``alt_m`` above home (NAV_TAKEOFF param7 is AMSL). Returns once the command is accepted."""
+        ``alt_m`` above home (NAV_TAKEOFF param7 is AMSL). Returns once the command is accepted.
+
+        ``trim_mps`` first sets FW_AIRSPD_TRIM, the airspeed PX4 holds in fixed-wing OFFBOARD (the
+        law's ``v_c``; ``orbit preflight`` asks the same of a real aircraft). The SIH airframe's
+        default, 15 m/s, is above what the SIH plane can fly level (~13.7 m/s at full throttle):
+        TECS then runs at full throttle and trades height for the missing speed, and under load
+        an aircraft sank 50 m into the ground in OFFBOARD."""
         end = time.monotonic() + timeout_s
         while True:
             tr = self.snapshot()
@@ -239,6 +267,8 @@ class GcsLink:
             if time.monotonic() > end:
                 raise TimeoutError(f"PX4 {self.sysid}: no position")
             time.sleep(0.2)
+        if trim_mps is not None:
+            self.set_param("FW_AIRSPD_TRIM", trim_mps, timeout_s=max(1.0, end - time.monotonic()))
         while self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
             if time.monotonic() > end:
                 raise TimeoutError(f"PX4 {self.sysid}: arming refused until the timeout")
