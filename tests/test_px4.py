@@ -147,6 +147,15 @@ def _wait(pred, timeout_s: float, poll_s: float = 0.1):
     return pred()
 
 
+def _one_uav_scenario(tmp_path: Path) -> Path:
+    """The bundled PX4 scenario cut to its first UAV."""
+    sc = yaml.safe_load((Path(__file__).resolve().parent.parent / "sitl/px4/scenarios/px4_3uav.yaml").read_text())
+    sc["uavs"] = sc["uavs"][:1]
+    f = tmp_path / "one.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    return f
+
+
 def _sim_wait(gcs, sim_s: float, pred=None, poll_s: float = 0.05):
     """Wait ``sim_s`` seconds of PX4's own clock (``time_boot_ms``), or until ``pred()`` is true.
     PX4 runs at up to SPEED x real time, slower on a loaded machine: wall-time waits scaled by SPEED
@@ -406,10 +415,7 @@ def test_preflight_reads_px4_parameters_and_recommends_com_obl_rc_act(aircraft):
 
 @needs_px4
 def test_orbit_sitl_px4_takes_one_aircraft_off_and_prints_its_companion_uri(tmp_path):
-    sc = yaml.safe_load((Path(__file__).resolve().parent.parent / "sitl/px4/scenarios/px4_3uav.yaml").read_text())
-    sc["uavs"] = sc["uavs"][:1]
-    f = tmp_path / "one.yaml"
-    f.write_text(yaml.safe_dump(sc))
+    f = _one_uav_scenario(tmp_path)
     r = subprocess.run([sys.executable, "-m", "companion.cli", "sitl", str(f), "--autopilot", "px4", "--px4", PX4,
                         "--speedup", str(SPEED), "--duration-s", "3", "--out-dir", str(tmp_path / "out")],
                        capture_output=True, text=True, timeout=400)
@@ -456,10 +462,7 @@ def test_three_aircraft_swarm(tmp_path):
 @needs_px4
 def test_a_killed_px4_harness_leaves_no_px4_behind(tmp_path):
     """kill -9 of `orbit sitl --autopilot px4` (no cleanup runs): its PX4 dies with it (PR_SET_PDEATHSIG)."""
-    sc = yaml.safe_load((Path(__file__).resolve().parent.parent / "sitl/px4/scenarios/px4_3uav.yaml").read_text())
-    sc["uavs"] = sc["uavs"][:1]
-    f = tmp_path / "one.yaml"
-    f.write_text(yaml.safe_dump(sc))
+    f = _one_uav_scenario(tmp_path)
     p = subprocess.Popen([sys.executable, "-m", "companion.cli", "sitl", str(f), "--autopilot", "px4", "--px4", PX4,
                           "--out-dir", str(tmp_path / "out")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 

@@ -19,12 +19,11 @@ from dataclasses import dataclass, field
 
 from ..law.params import ConfigError
 from .envelope import envelope
+from .preflight_common import FAIL, PASS, WARN, fallback_loiter_item, limit_items  # noqa: F401 - the verdicts
 from .preflight_px4 import PX4_PARAMS, check_px4, px4_param_value
 
-PASS, WARN, FAIL = "PASS", "WARN", "FAIL"
 #: less wind margin than this (m/s) is a warning: a gust or a wind estimate error breaks the envelope
 ENVELOPE_MIN_MARGIN_MPS = 1.0
-G = 9.80665
 
 #: the system-id parameter: MAV_SYSID from ArduPilot 4.7 on, SYSID_THISMAV before, MAV_SYS_ID on PX4
 SYSID_PARAMS = ("MAV_SYSID", "SYSID_THISMAV", "MAV_SYS_ID")
@@ -188,32 +187,9 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
             f"set {sysid[0]} to the companion config's vehicle.id")
     elif sysid is not None and int(sysid[1]) == cfg.vehicle_id == r.found_sysid:
         add("SYSID_UNIQUE", PASS, f"{sysid[0]} {int(sysid[1])} = vehicle.id, and it answers under that id")
-    need_bank = cfg.required_bank_deg()
-    if "ROLL_LIMIT_DEG" in p:
-        rl = p["ROLL_LIMIT_DEG"]
-        ok = rl >= need_bank
-        add("ROLL_LIMIT", PASS if ok else FAIL,
-            f"ROLL_LIMIT_DEG {rl:g} vs {need_bank:.1f} deg needed (omega_max at v_max plus the wind margin)",
-            "" if ok else f"set ROLL_LIMIT_DEG >= {math.ceil(need_bank)}")
-    if "AIRSPEED_MIN" in p and "AIRSPEED_MAX" in p:
-        lo, hi = p["AIRSPEED_MIN"], p["AIRSPEED_MAX"]
-        ok = lo <= a.v_min_mps and hi >= a.v_max_mps
-        add("AIRSPEED_RANGE", PASS if ok else FAIL,
-            f"AIRSPEED_MIN..MAX {lo:g}..{hi:g} vs [v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}] m/s",
-            "" if ok else "widen AIRSPEED_MIN/MAX or narrow v_min_mps/v_max_mps in the config")
-    if "WP_LOITER_RAD" in p:
-        w = abs(p["WP_LOITER_RAD"])
-        r_turn = a.v_c_mps ** 2 / (G * math.tan(math.radians(max(1.0, p.get("ROLL_LIMIT_DEG", 45.0)))))
-        r_l = cfg.params.r_l_m
-        if w > 2 * r_l:
-            add("WP_LOITER_RAD", FAIL, f"fallback loiter radius {w:g} m leaves the law's safety circle (2 R_l = {2 * r_l:.0f} m)",
-                f"set WP_LOITER_RAD <= {2 * r_l:.0f}")
-        elif w < r_turn:
-            add("WP_LOITER_RAD", WARN, f"fallback loiter radius {w:g} m is tighter than the turn at cruise ({r_turn:.0f} m)",
-                f"set WP_LOITER_RAD >= {math.ceil(r_turn)}")
-        else:
-            add("WP_LOITER_RAD", PASS, f"on a lost companion the plane loiters {w:g} m about its last reposition point "
-                                       f"(within the law's 2 R_l = {2 * r_l:.0f} m safety circle)")
+    limit_items(add, p, a, cfg.required_bank_deg(), "ROLL_LIMIT_DEG", "AIRSPEED_MIN", "AIRSPEED_MAX")
+    fallback_loiter_item(add, "WP_LOITER_RAD", p, "WP_LOITER_RAD", "ROLL_LIMIT_DEG", a, cfg.params.r_l_m,
+                         "on a lost companion", "about its last reposition point")
     if "THR_FAILSAFE" in p and "FS_LONG_ACTN" in p:
         ok = p["THR_FAILSAFE"] != 0 and p["FS_LONG_ACTN"] != 0
         add("FAILSAFE_LINK", PASS if ok else FAIL,

@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 import struct
 
-PASS, WARN, FAIL = "PASS", "WARN", "FAIL"
-G = 9.80665
+from .preflight_common import FAIL, PASS, WARN, fallback_loiter_item, limit_items  # noqa: F401
+
 PX4_PARAMS = ("FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_TRIM", "FW_AIRSPD_MAX", "COM_OF_LOSS_T", "COM_OBL_RC_ACT",
               "NAV_LOITER_RAD", "GF_ACTION", "GF_MAX_HOR_DIST")
 #: COM_OBL_RC_ACT values (PX4 1.15)
@@ -67,17 +67,7 @@ def check_px4(cfg, r, Item) -> list:
                 "set MAV_SYS_ID to the companion config's vehicle.id (and reboot)")
         elif r.found_sysid == cfg.vehicle_id:
             add("SYSID_UNIQUE", PASS, f"MAV_SYS_ID {sid} = vehicle.id, and it answers under that id")
-    need = cfg.required_bank_deg()
-    if "FW_R_LIM" in p:
-        ok = p["FW_R_LIM"] >= need
-        add("ROLL_LIMIT", PASS if ok else FAIL, f"FW_R_LIM {p['FW_R_LIM']:g} vs {need:.1f} deg needed "
-            "(omega_max at v_max plus the wind margin)", "" if ok else f"set FW_R_LIM >= {math.ceil(need)}")
-    if "FW_AIRSPD_MIN" in p and "FW_AIRSPD_MAX" in p:
-        lo, hi = p["FW_AIRSPD_MIN"], p["FW_AIRSPD_MAX"]
-        ok = lo <= a.v_min_mps and hi >= a.v_max_mps
-        add("AIRSPEED_RANGE", PASS if ok else FAIL,
-            f"FW_AIRSPD_MIN..MAX {lo:g}..{hi:g} vs [v_min, v_max] = [{a.v_min_mps:g}, {a.v_max_mps:g}] m/s",
-            "" if ok else "widen FW_AIRSPD_MIN/MAX or narrow v_min_mps/v_max_mps in the config")
+    limit_items(add, p, a, cfg.required_bank_deg(), "FW_R_LIM", "FW_AIRSPD_MIN", "FW_AIRSPD_MAX")
     if "FW_AIRSPD_TRIM" in p:
         trim = p["FW_AIRSPD_TRIM"]
         ok = a.v_min_mps <= trim <= a.v_max_mps
@@ -108,19 +98,8 @@ def check_px4(cfg, r, Item) -> list:
                                                   "pattern (measured: a killed companion left the plane in POSCTL)"
                                                   if v in (0, 1, 2) else "; it drops the aircraft"),
                 f"set COM_OBL_RC_ACT {OBL_RECOMMENDED}")
-    if "NAV_LOITER_RAD" in p:
-        w, r_l = abs(p["NAV_LOITER_RAD"]), cfg.params.r_l_m
-        roll = max(1.0, p.get("FW_R_LIM", 45.0))
-        r_turn = a.v_c_mps ** 2 / (G * math.tan(math.radians(roll)))
-        if w > 2 * r_l:
-            add("LOITER_RADIUS", FAIL, f"Hold loiter radius NAV_LOITER_RAD {w:g} m leaves the law's safety circle "
-                f"(2 R_l = {2 * r_l:.0f} m)", f"set NAV_LOITER_RAD <= {2 * r_l:.0f}")
-        elif w < r_turn:
-            add("LOITER_RADIUS", WARN, f"NAV_LOITER_RAD {w:g} m is tighter than the turn at cruise ({r_turn:.0f} m)",
-                f"set NAV_LOITER_RAD >= {math.ceil(r_turn)}")
-        else:
-            add("LOITER_RADIUS", PASS, f"on offboard loss (Hold) the plane loiters {w:g} m about where it was "
-                                       f"(within the law's 2 R_l = {2 * r_l:.0f} m)")
+    fallback_loiter_item(add, "LOITER_RADIUS", p, "NAV_LOITER_RAD", "FW_R_LIM", a, cfg.params.r_l_m,
+                         "on offboard loss (Hold)", "about where it was")
     if "GF_ACTION" in p and "GF_MAX_HOR_DIST" in p:
         reach = cfg.params.circle.radius_m + cfg.params.safety_distance_m + 2 * cfg.params.r_l_m
         need_m = reach

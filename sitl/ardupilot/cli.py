@@ -11,9 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import signal
 import sys
-import time
 
 from sitl.jsbsim import cli as imitation
 
@@ -43,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .launcher import resolve_binary
     from .swarm import ArduPlaneSwarm, HarnessError
+    from ..procs import StopOnSignal, run_until_stopped
 
     binary = resolve_binary(args.arduplane)       # ConfigError -> one line, exit 2
     sc = load_scenario(args.scenario)
@@ -65,35 +64,26 @@ def run(args: argparse.Namespace) -> int:
     out = args.out_dir or "out/sitl-arduplane"
     swarm = ArduPlaneSwarm(sc, binary, out, fdm=args.fdm, speedup=args.speedup, sample_s=args.sample_s, params=params)
 
-    stop = {"now": False}
-
-    def _stop(signum, frame):  # noqa: ARG001
-        stop["now"] = True
-    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        print(f"orbit sitl: {len(sc.uavs)} ArduPlane SITL ({binary}), physics {args.fdm}, scenario {sc.name}: "
-              f"taking off to {sc.mission_alt_m:g} m ...", flush=True)
+    with StopOnSignal() as stop:
         try:
-            swarm.build()
-        except HarnessError as exc:
-            print(f"orbit sitl: error: {exc}", file=sys.stderr)
-            return 1
-        print(f"{'UAV':>4} {'SYSID':>5}  {'COMPANION --autopilot':<28} {'GCS (TCP)':<16} MODE")
-        for v in swarm.vehicles:
-            print(f"{v.uav_id:>4} {v.sysid:>5}  {swarm.autopilot_uris[v.uav_id]:<28} "
-                  f"tcp:127.0.0.1:{v.proc.spec.mavlink_tcp_port:<6} LOITER")
-        print(f"truth: {out}/truth.csv   Ctrl-C stops", flush=True)
-        while not stop["now"] and swarm.error is None:
-            if args.duration_s is not None and swarm.t_s >= args.duration_s:
-                break
-            time.sleep(0.2)
-        if swarm.error is not None:
-            print(f"orbit sitl: error: {swarm.error}", file=sys.stderr)
-            return 1
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        swarm.stop()
+            print(f"orbit sitl: {len(sc.uavs)} ArduPlane SITL ({binary}), physics {args.fdm}, scenario {sc.name}: "
+                  f"taking off to {sc.mission_alt_m:g} m ...", flush=True)
+            try:
+                swarm.build()
+            except HarnessError as exc:
+                print(f"orbit sitl: error: {exc}", file=sys.stderr)
+                return 1
+            print(f"{'UAV':>4} {'SYSID':>5}  {'COMPANION --autopilot':<28} {'GCS (TCP)':<16} MODE")
+            for v in swarm.vehicles:
+                print(f"{v.uav_id:>4} {v.sysid:>5}  {swarm.autopilot_uris[v.uav_id]:<28} "
+                      f"tcp:127.0.0.1:{v.proc.spec.mavlink_tcp_port:<6} LOITER")
+            print(f"truth: {out}/truth.csv   Ctrl-C stops", flush=True)
+            err = run_until_stopped(swarm, stop, args.duration_s)
+            if err is not None:
+                print(f"orbit sitl: error: {err}", file=sys.stderr)
+                return 1
+        finally:
+            swarm.stop()
     print(f"orbit sitl: stopped at t={swarm.t_s:.1f} s sim (achieved {swarm.achieved_speedup:.1f}x)")
     return 0
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 import time
 
@@ -18,6 +17,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .backend import Px4Backend
     from .harness import Px4Missing, find_px4, instance_ports
+    from ..procs import StopOnSignal, run_until_stopped
 
     try:
         launcher = find_px4(getattr(args, "px4", None))
@@ -34,39 +34,30 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
     Path(out).mkdir(parents=True, exist_ok=True)
     sim = Px4Backend(sc, launcher, out, speed, sample_s=args.sample_s)    # ConfigError: ids must be 1..N
-    stop = {"now": False}
-
-    def _stop(signum, frame):  # noqa: ARG001
-        stop["now"] = True
-    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        print(f"orbit sitl: {len(sc.uavs)} PX4 SIH SITL ({launcher}), speed factor {speed:g}, scenario {sc.name}: "
-              f"taking off to {sc.mission_alt_m:g} m ...", flush=True)
-        sim.build()
-        while sim._t0_wall is None and sim.error is None and not stop["now"]:   # noqa: SLF001 - the handover
-            time.sleep(0.2)
-        if sim.error is not None:
-            print(f"orbit sitl: error: {sim.error}", file=sys.stderr)
-            return 1
-        if stop["now"]:
-            return 0
-        print(f"{'UAV':>4} {'SYSID':>5}  {'COMPANION --autopilot':<28} {'GCS (UDP, PX4 listens)':<24} MODE")
-        for inst, v, g in zip(sim.instances, sim.vehicles, sim.gcs):
-            print(f"{v.uav_id:>4} {inst.sysid:>5}  {sim.autopilot_uris[v.uav_id]:<28} "
-                  f"udpout:127.0.0.1:{instance_ports(inst.index)['gcs_local']:<6}       {g.mode()}")
-        print(f"truth: {out}/truth.csv   companions: orbit companion --config SWARM.yaml --id N --autopilot URI "
-              "(PX4 told by its heartbeat)   Ctrl-C stops", flush=True)
-        while not stop["now"] and sim.error is None:
-            if args.duration_s is not None and sim.t_s >= args.duration_s:
-                break
-            time.sleep(0.2)
-        if sim.error is not None:
-            print(f"orbit sitl: error: {sim.error}", file=sys.stderr)
-            return 1
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        t_end = sim.t_s
-        sim.stop()
+    with StopOnSignal() as stop:
+        try:
+            print(f"orbit sitl: {len(sc.uavs)} PX4 SIH SITL ({launcher}), speed factor {speed:g}, scenario {sc.name}: "
+                  f"taking off to {sc.mission_alt_m:g} m ...", flush=True)
+            sim.build()
+            while sim._t0_wall is None and sim.error is None and not stop.now:   # noqa: SLF001 - the handover
+                time.sleep(0.2)
+            if sim.error is not None:
+                print(f"orbit sitl: error: {sim.error}", file=sys.stderr)
+                return 1
+            if stop.now:
+                return 0
+            print(f"{'UAV':>4} {'SYSID':>5}  {'COMPANION --autopilot':<28} {'GCS (UDP, PX4 listens)':<24} MODE")
+            for inst, v, g in zip(sim.instances, sim.vehicles, sim.gcs):
+                print(f"{v.uav_id:>4} {inst.sysid:>5}  {sim.autopilot_uris[v.uav_id]:<28} "
+                      f"udpout:127.0.0.1:{instance_ports(inst.index)['gcs_local']:<6}       {g.mode()}")
+            print(f"truth: {out}/truth.csv   companions: orbit companion --config SWARM.yaml --id N --autopilot URI "
+                  "(PX4 told by its heartbeat)   Ctrl-C stops", flush=True)
+            err = run_until_stopped(sim, stop, args.duration_s)
+            if err is not None:
+                print(f"orbit sitl: error: {err}", file=sys.stderr)
+                return 1
+        finally:
+            t_end = sim.t_s
+            sim.stop()
     print(f"orbit sitl: stopped at t={t_end:.1f} s sim after the takeoffs")
     return 0
