@@ -23,6 +23,7 @@ import time
 from dataclasses import asdict
 from typing import Callable
 
+from .follow import FollowWatch
 from .autopilot.base import SEVERITY_ERROR, SEVERITY_INFO, SEVERITY_WARNING, Action, AutopilotState, Engagement
 from .autopilot.link import AutopilotLink
 from .autopilot.setpoints import Periodic
@@ -99,6 +100,7 @@ class Companion(TickMixin):
         self.engaged_at: float | None = None
         # measurements
         self.ticks = 0
+        self.follow = FollowWatch()
         self.stalls = 0
         self.positions_accepted = 0
         self.latencies_s: list[float] = []
@@ -305,6 +307,7 @@ class Companion(TickMixin):
         self.fallback_sent, self.fallback_sent_t = None, -math.inf
         self.state_timer.reset()
         self.last_tick_t = None
+        self.follow.reset()
         self.engaged_at = self.t_ap
         self.logs.decision(self.t_ap, "engaged", None, why)
         self.logs.engage(self.t_ap, self.vid, {"airframe": asdict(self.cfg.params.airframe),

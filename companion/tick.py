@@ -64,6 +64,7 @@ class TickMixin:
             return
         phi = self.ap.command(st, cmd.v_mps, cmd.omega_radps, self.cfg.mission.alt_m)
         self.latencies_s.append(self.clock() - st.wall_s)
+        self._watch_follow(t, course, cmd, st.mode)
         changed = self.last_cmd is None or cmd.mode is not self.last_cmd.mode
         if cmd.transitioned or changed:
             self.logs.decision(t, "transition", cmd.mode.name, cmd.reason, own=own_row(own), peers=peer_rows(peers),
@@ -93,6 +94,25 @@ class TickMixin:
         self.tick_cpu_s.append(time.process_time() - c0)
         if len(self.latencies_s) > 200_000:
             del self.latencies_s[:100_000], self.tick_cpu_s[:100_000]
+
+    def _watch_follow(self, t: float, course: float, cmd, ap_mode: str) -> None:
+        """Alert the log and the ground station when the aircraft stops following the commanded turn
+        (:class:`companion.follow.FollowWatch`); what is commanded does not change."""
+        verdict = self.follow.update(t, course, cmd.omega_radps)
+        if verdict is None:
+            return
+        kind, turned, commanded = verdict
+        w = self.follow.window_s
+        if kind == "not_following":
+            why = (f"aircraft turned {math.degrees(turned):+.0f} deg in {w:g} s where {math.degrees(commanded):+.0f} deg "
+                   f"were commanded (autopilot mode {ap_mode}): it is not following; check its mode, height "
+                   "and roll limit, take over if needed")
+            self.logs.decision(t, "not_following", cmd.mode.name, why)
+            self.say(f"not following: turned {math.degrees(turned):+.0f} of {math.degrees(commanded):+.0f} deg",
+                     SEVERITY_WARNING)
+        else:
+            self.logs.decision(t, "following", cmd.mode.name, f"following again: turned {math.degrees(turned):+.0f} "
+                               f"deg in {w:g} s for {math.degrees(commanded):+.0f} deg commanded")
 
     def _fallback(self, own: OwnState, t: float) -> None:
         """Keep the autopilot's own fallback loiter (centre, radius, direction) on the circle the law

@@ -347,3 +347,23 @@ def test_that_an_airframe_turning_75_percent_still_flies_the_planned_circles(tmp
     assert abs(radius - r_l) <= 0.10 * r_l
     assert abs(arrival) <= 0.10 * r_l
     assert rms <= 3.0
+    # it follows: the watch on the turn flown against the turn commanded never alerted
+    assert not [e for e in decisions(tmp_path / "uav1") if e["event"] == "not_following"]
+
+
+def test_that_an_aircraft_turning_a_quarter_of_the_bank_is_reported_as_not_following(tmp_path):
+    # SIM_TURN_EFF 0.25: the learnt efficiency stops at 0.5, so the aircraft turns half of what is
+    # commanded. The companion says so (its log, and STATUSTEXT to the ground station) and flies on.
+    sc = scenario(uavs=[{"id": 1, "x_m": 1200.0, "y_m": 0.0, "theta_deg": 150.0}])
+    with Swarm(sc, tmp_path, speedup=10.0, sitl_kwargs={"params": {"SIM_TURN_EFF": 0.25}}) as s:
+        res = fly(s, 90.0, None)
+    assert not res["dead"]
+    nf = [e for e in decisions(tmp_path / "uav1") if e["event"] == "not_following"]
+    assert nf, [e["event"] for e in decisions(tmp_path / "uav1")]
+    print("not following:", nf[0]["t"], nf[0]["reason"])
+    assert "not following" in nf[0]["reason"] and "GUIDED" in nf[0]["reason"]
+    assert not [e for e in decisions(tmp_path / "uav1") if e["event"] == "disengaged"]   # it keeps commanding
+    from companion.cli import main as orbit
+    assert orbit(["analyze", str(tmp_path / "uav1"), "--out", str(tmp_path / "an"), "--no-plots", "--quiet"]) == 1
+    flags = json.loads((tmp_path / "an" / "analysis.json").read_text())["flags"]
+    assert any("not-following alert" in f for f in flags), flags

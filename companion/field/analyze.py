@@ -9,7 +9,7 @@ the same ``trajectory.csv``, ``summary.json`` and plots as ``orbit simulate``, p
 - for PX4, its flight log (ULog: ``--ulog ID=PATH``, or a ``*.ulg`` in the companion's log dir):
   TECS at full throttle or in underspeed, height below the setpoint, roll lag (``px4_log``);
 - flags: separation under the safety distance, bank or speed saturation, refused commands, peers
-  dropped.
+  dropped, the companion's not-following alerts (:mod:`companion.follow`).
 
 LOG: a demo output directory, or companion log directories (each with ``inputs.jsonl`` and
 ``decisions.jsonl``). Positions: SITL ``truth.csv`` when found beside the logs, else the
@@ -342,6 +342,9 @@ def run(args) -> int:
         flags += autopilot_flags(c.uav_id, rep["autopilot"])
         if refused:
             flags.append(f"UAV {c.uav_id}: {len(refused)} refused command(s), first: {refused[0].get('reason')}")
+        nf = [r for r in c.decisions if r.get("event") == "not_following"]
+        if nf:
+            flags.append(f"UAV {c.uav_id}: {len(nf)} not-following alert(s), first at t={nf[0].get('t')} s: {nf[0].get('reason')}")
         if rep["peers"]["dropped"]:
             d = rep["peers"]["dropped"]
             flags.append(f"UAV {c.uav_id}: {len(d)} peer drop(s) (peers silent on the sim clock), first: "
