@@ -34,10 +34,12 @@ EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     from companion.argcheck import real
-    p.add_argument("scenario", nargs="?", default=None, help="scenario YAML (default: the bundled paper scenario)")
-    p.add_argument("--speedup", type=real(0, 100, lo_open=True, example=f"{DEFAULT_SPEEDUP:g}"), default=DEFAULT_SPEEDUP,
+    p.add_argument("scenario", nargs="?", default=None,
+                   help="scenario YAML (default: the bundled paper scenario; with --autopilot px4 the bundled "
+                        "3-UAV PX4 scenario, sitl/px4/scenarios/px4_3uav.yaml)")
+    p.add_argument("--speedup", type=real(0, 100, lo_open=True, example=f"{DEFAULT_SPEEDUP:g}"), default=None,
                    help=f"sim seconds per wall second (default {DEFAULT_SPEEDUP:g}: every companion keeps its "
-                        "guidance rate on a 2-core machine with 10 UAVs)")
+                        f"guidance rate on a 2-core machine with 10 UAVs; {PX4_DEFAULT_SPEEDUP:g} with --autopilot px4)")
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
     p.add_argument("--scale", type=real(0, 100, lo_open=True, example="2"), default=None,
                    help="geometric scale k (lengths and speeds x k); default: automatic (paper: 2)")
@@ -49,7 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--autopilot", choices=("imitation", "arduplane", "px4"), default="imitation",
                    help="imitation: the JSBSim stand-in (default); arduplane: real ArduPlane SITL (sitl/ardupilot); "
-                        "px4: real PX4 SIH SITL through MAVSDK (sitl/px4; --speedup = PX4_SIM_SPEED_FACTOR, use 3)")
+                        "px4: real PX4 SIH SITL through MAVSDK (sitl/px4; --speedup = PX4_SIM_SPEED_FACTOR, default 2)")
     p.add_argument("--px4", default=None, metavar="PATH", help="the px4-sitl launcher (default $ORBIT_PX4)")
     p.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
     p.add_argument("--fdm", choices=("jsbsim", "plane"), default="jsbsim",
@@ -61,12 +63,22 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 DEMO_LOAD_PER_CORE = 40.0
 #: companion processes per core before memory and scheduling, not the law, limit the demo
 DEMO_UAVS_PER_CORE = 15
+#: PX4 SITL instances x speed factor per core: 3 PX4 at 2-3x flew on 2 cores; 10 at 2x did not arm in time
+PX4_LOAD_PER_CORE = 4.5
+PX4_DEFAULT_SPEEDUP = 2.0
 
 
-def check_machine(n_uavs: int, speedup: float) -> None:
-    """Refuse a demo this machine can't fly at its guidance rate (one Python process per UAV)."""
+def check_machine(n_uavs: int, speedup: float, px4: bool = False) -> None:
+    """Refuse a demo this machine can't fly at its guidance rate (one Python process per UAV; with
+    ``px4`` one PX4 SITL per UAV too, the heavier part)."""
     import os
     cores = os.cpu_count() or 1
+    if px4 and n_uavs * speedup > PX4_LOAD_PER_CORE * cores:
+        most = int(PX4_LOAD_PER_CORE * cores / speedup)
+        raise ConfigError("--autopilot px4", f"{n_uavs} PX4 SITL at {speedup:g}x are more than {cores} cores run "
+                          f"(about {PX4_LOAD_PER_CORE:g} instance x speed per core)",
+                          f"fly at most {most} UAVs at {speedup:g}x, or --speedup "
+                          f"{max(0.5, math.floor(PX4_LOAD_PER_CORE * cores / n_uavs * 2) / 2):g} or less")
     if n_uavs > DEMO_UAVS_PER_CORE * cores:
         raise ConfigError("uavs", f"{n_uavs} UAVs need {n_uavs} companion processes; this machine has {cores} cores "
                           f"(at most {DEMO_UAVS_PER_CORE * cores} here)",
@@ -93,10 +105,15 @@ def run(args: argparse.Namespace) -> int:
 
     from companion.field.record import plot, print_table, read_trajectory, summarize, write_summary, write_trajectory
 
+    px4 = getattr(args, "autopilot", "imitation") == "px4"
+    if args.speedup is None:
+        args.speedup = PX4_DEFAULT_SPEEDUP if px4 else DEFAULT_SPEEDUP
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise ConfigError("--speedup", f"must be > 0, got {args.speedup:g}", f"use e.g. {DEFAULT_SPEEDUP:g}")
+    if px4 and args.scenario is None:
+        from .px4.demo import BUNDLED_SCENARIO
+        args.scenario = str(BUNDLED_SCENARIO)
     sc0 = with_strategy(load_scenario(args.scenario), getattr(args, "strategy", None))
-    px4 = getattr(args, "autopilot", "imitation") == "px4"
     k = (1.0 if px4 else auto_scale(sc0)) if args.scale is None else args.scale   # PX4's SIH plane flies ~12 m/s
     if not (math.isfinite(k) and k > 0):
         raise ConfigError("--scale", f"must be > 0, got {k:g}", "leave it out for automatic scaling")
@@ -110,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     from companion.argcheck import out_dir
     from companion.scenario import check_starts
     warnings = check_starts(sc0)
-    check_machine(len(sc.uavs), args.speedup)
+    check_machine(len(sc.uavs), args.speedup, px4)
     backend = None
     if getattr(args, "autopilot", "imitation") == "arduplane":
         from .ardupilot.swarm import backend_factory

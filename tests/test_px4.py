@@ -135,6 +135,28 @@ def test_demo_without_px4_is_bad_input(tmp_path, capsys):
     assert len(err) == 2 and all("ORBIT_PX4" in line for line in err)
 
 
+def test_px4_demo_defaults_to_the_px4_scenario_and_refuses_more_px4_than_the_machine_runs(tmp_path, capsys):
+    """`orbit demo --autopilot px4` with no scenario flies the bundled 3-UAV PX4 scenario (the paper's
+    10 would be refused on 2 cores), and a swarm of PX4 SITL too heavy for this machine is refused
+    before anything starts (one line naming --autopilot px4)."""
+    from companion.cli import main
+    old = os.environ.pop("ORBIT_PX4", None)
+    try:
+        assert main(["demo", "--autopilot", "px4", "--out", str(tmp_path / "a"), "--no-plots"]) == 2
+        first = capsys.readouterr().err.strip().splitlines()
+        paper = str(Path(__file__).resolve().parent.parent / "configs/scenarios/paper_10uav.yaml")
+        assert main(["demo", paper, "--autopilot", "px4", "--speedup", "50", "--out", str(tmp_path / "b"),
+                     "--no-plots"]) == 2
+        second = capsys.readouterr().err.strip().splitlines()
+    finally:
+        if old is not None:
+            os.environ["ORBIT_PX4"] = old
+    if (os.cpu_count() or 1) * 4.5 < 10 * 2:
+        assert len(first) == 1 and "--px4" in first[0] and "--autopilot px4" not in first[0], first
+    assert len(second) == 1 and "--autopilot px4" in second[0] and "10 PX4 SITL at 50x" in second[0], second
+    assert not (tmp_path / "b").exists()
+
+
 # ----------------------------------------------------------------------------- real PX4
 
 def _wait(pred, timeout_s: float, poll_s: float = 0.1):
