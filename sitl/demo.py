@@ -53,6 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="imitation: the JSBSim stand-in (default); arduplane: real ArduPlane SITL (sitl/ardupilot); "
                         "px4: real PX4 SIH SITL through MAVSDK (sitl/px4; --speedup = PX4_SIM_SPEED_FACTOR, default 2)")
     p.add_argument("--px4", default=None, metavar="PATH", help="the px4-sitl launcher (default $ORBIT_PX4)")
+    p.add_argument("--px4-logs", action="store_true",
+                   help="keep each PX4's flight log as OUT/uavN/px4.ulg (100-350 MB each; orbit analyze OUT reads them)")
     p.add_argument("--arduplane", default=None, metavar="PATH", help="ArduPlane SITL binary (default $ORBIT_ARDUPLANE)")
     p.add_argument("--fdm", choices=("jsbsim", "plane"), default="jsbsim",
                    help="with --autopilot arduplane: our JSBSim airframe (default) or ArduPilot's builtin plane")
@@ -134,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         backend = backend_factory(args.arduplane, args.fdm)   # ConfigError for a missing/bad binary
     elif px4:
         from .px4.backend import backend_factory as px4_backend
-        backend = px4_backend(args.px4)
+        backend = px4_backend(args.px4, keep_logs=getattr(args, "px4_logs", False))
     out = out_dir(args.out, "--out")
     t_max = args.t_max_s or sc.sim.t_max_s
     console = Console(stderr=True, soft_wrap=True)   # no wrap at 80 columns when piped

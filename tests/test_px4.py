@@ -202,23 +202,76 @@ def _decisions(d: Path) -> list[dict]:
     return [json.loads(x) for x in p.read_text().splitlines()] if p.exists() else []
 
 
+class _Aircraft:
+    """One PX4 SIH plane in the air, holding (AUTO.LOITER), with the harness's GCS link; unpacks as
+    ``inst, gcs, work``. :meth:`restart` flies a fresh PX4 in its place (see :func:`_px4_fault_retry`)."""
+
+    def __init__(self, work: Path):
+        self.work, self.inst, self.gcs, self.restarts = work, None, None, 0
+
+    def __iter__(self):
+        return iter((self.inst, self.gcs, self.work))
+
+    def fault(self) -> str | None:
+        return None if self.gcs is None else self.gcs.snapshot().fault
+
+    def start(self) -> None:
+        from sitl.px4.harness import GcsLink, Px4Instance, find_px4
+        self.inst = Px4Instance(find_px4(PX4), INSTANCE, self.work / "px4", 47.397742, 8.545594, SPEED).start()
+        self.gcs = GcsLink(self.inst)
+        self.gcs.take_off(50.0, 240.0, trim_mps=12.0)     # v_c of _swarm_file's airframe
+        assert _wait(lambda: self.gcs.mode() == "AUTO.LOITER" and self.gcs.snapshot().rel_alt_m > 35, 200.0), \
+            self.gcs.mode()
+
+    def stop(self) -> None:
+        if self.gcs is not None:
+            self.gcs.close()
+        if self.inst is not None:
+            self.inst.stop()
+            assert not self.inst.alive()
+
+    def restart(self) -> None:
+        """A fresh PX4, and the tests' own folders (companion logs, analyses) cleared."""
+        import shutil
+        self.stop()
+        for d in self.work.iterdir():
+            if d.is_dir() and d.name != "px4":
+                shutil.rmtree(d)
+        self.restarts += 1
+        self.start()
+
+
 @pytest.fixture(scope="module")
 def aircraft(tmp_path_factory):
-    """One PX4 SIH plane in the air, holding (AUTO.LOITER), with the harness's GCS link."""
     if not HAVE_PX4:
         pytest.skip("ORBIT_PX4 unset")
-    from sitl.px4.harness import GcsLink, Px4Instance, find_px4
-    work = tmp_path_factory.mktemp("px4")
-    inst = Px4Instance(find_px4(PX4), INSTANCE, work / "px4", 47.397742, 8.545594, SPEED).start()
-    gcs = GcsLink(inst)
+    a = _Aircraft(tmp_path_factory.mktemp("px4"))
     try:
-        gcs.take_off(50.0, 240.0, trim_mps=12.0)     # v_c of _swarm_file's airframe
-        assert _wait(lambda: gcs.mode() == "AUTO.LOITER" and gcs.snapshot().rel_alt_m > 35, 200.0), gcs.mode()
-        yield inst, gcs, work
+        a.start()
+        yield a
     finally:
-        gcs.close()
-        inst.stop()
-    assert not inst.alive()
+        a.stop()
+
+
+def _px4_fault_retry(test):
+    """Fly the test again, once, on a fresh PX4 when it failed after PX4 itself stopped flying: its
+    own attitude setpoint went NaN (PX4 1.15.4 SITL under load: TECS' pitch integrator turns NaN at
+    an OFFBOARD entry and stays NaN in every mode; the harness's GCS link sees it, ``Truth.fault``).
+    Any other failure, or a second one, fails the test."""
+    import functools
+
+    @functools.wraps(test)
+    def run(aircraft, *args, **kwargs):
+        try:
+            return test(aircraft, *args, **kwargs)
+        except Exception:
+            fault = aircraft.fault()
+            if fault is None:
+                raise
+            print(f"PX4 SITL fault, flying {test.__name__} again on a fresh PX4: {fault}")
+            aircraft.restart()
+            return test(aircraft, *args, **kwargs)
+    return run
 
 
 def _swarm_file(work: Path, uid: int, uri: str, centre_lat: float, centre_lon: float) -> Path:
@@ -242,6 +295,7 @@ def _companion(cfg: Path, inst, log_dir: Path, engage: bool = True) -> subproces
 
 
 @needs_px4
+@_px4_fault_retry
 def test_lateral_acceleration_sign_on_the_real_binary(aircraft):
     """A line through the aircraft along its own course (no course loop), curvature for a LEFT turn
     (omega > 0): mirrored, PX4 1.15 turns left at about omega; unmirrored, it turns right."""
@@ -296,6 +350,7 @@ def test_lateral_acceleration_sign_on_the_real_binary(aircraft):
 
 
 @needs_px4
+@_px4_fault_retry
 def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
     inst, gcs, work = aircraft
     tr = gcs.snapshot()
@@ -371,6 +426,7 @@ def test_single_aircraft_end_to_end_then_operator_leaves_offboard(aircraft):
 
 
 @needs_px4
+@_px4_fault_retry
 def test_killed_companion_px4_leaves_offboard(aircraft):
     inst, gcs, work = aircraft
     d0 = yaml.safe_load((work / "one.yaml").read_text())
@@ -399,6 +455,7 @@ def test_killed_companion_px4_leaves_offboard(aircraft):
 
 
 @needs_px4
+@_px4_fault_retry
 def test_a_companion_forced_to_ardupilot_refuses_a_px4(aircraft):
     inst, gcs, work = aircraft
     d0 = yaml.safe_load((work / "one.yaml").read_text())
@@ -415,6 +472,7 @@ def test_a_companion_forced_to_ardupilot_refuses_a_px4(aircraft):
 
 
 @needs_px4
+@_px4_fault_retry
 def test_preflight_reads_px4_parameters_and_recommends_com_obl_rc_act(aircraft):
     """orbit preflight on the real PX4: its own parameter names (FW_R_LIM, FW_AIRSPD_*, MAV_SYS_ID,
     COM_OF_LOSS_T, COM_OBL_RC_ACT, read bytewise for integers) and the offboard-loss recommendation."""
@@ -470,15 +528,38 @@ def test_three_aircraft_swarm(tmp_path):
     out = tmp_path / "swarm"
     # orbit demo --autopilot px4 on the bundled PX4 scenario, plus the loiters' radius errors
     # 3 PX4 at 2x: 6 real-time PX4s on 2 cores leaves room for the companions on a loaded machine
-    rc = main(["--out", str(out), "--speedup", "2", "--settle-s", "20", "--t-max-s", "700",
-               "--no-plots", "--quiet"])
+    argv = ["--out", str(out), "--speedup", "2", "--settle-s", "20", "--t-max-s", "700", "--no-plots", "--quiet",
+            "--px4-logs"]
+    rc = main(argv)
     s = json.loads((out / "summary.json").read_text())["run"]
+    if "attitude setpoint went NaN" in (s.get("simulator_error") or ""):     # see _px4_fault_retry: once
+        print("PX4 SITL fault, flying the swarm again on fresh PX4s:", s["simulator_error"])
+        import shutil
+        shutil.rmtree(out)
+        rc = main(argv)
+        s = json.loads((out / "summary.json").read_text())["run"]
     print("3-UAV PX4 swarm:", {k: s[k] for k in ("t_all_on_circle_s", "min_separation_m", "radius_error_rms_m",
                                                   "radius_error_max_m", "loiter_radius_error_max_m")})
     assert s["samples_below_safety_distance"] == 0 and s["min_separation_m"] >= s["safety_distance_m"]
     assert s["converged"], s
     assert rc == 0
     assert s["source"] == "px4-sih+companions" and s["loiter_radius_error_max_m"] is not None
+    # PX4's own logs of the flight (--px4-logs: uavN/px4.ulg), read by orbit analyze: with the trim at v_c
+    # TECS keeps throttle in hand the whole flight (at the SIH default 15 m/s it sat at full throttle
+    # from about 110 s of OFFBOARD on, 3-4 m low)
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "analyze", str(out), "--out", str(tmp_path / "an"),
+                        "--no-plots", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert r.returncode in (0, 1), r.stderr[-2000:]      # 1: flags, e.g. the SITL's COM_OBL_RC_ACT 0
+    rep = json.loads((tmp_path / "an" / "analysis.json").read_text())
+    for uid in ("1", "2", "3"):
+        lg = rep["uavs"][uid]["px4_log"]
+        print(f"UAV {uid} PX4 log:", {k: lg.get(k) for k in ("offboard_s", "throttle_saturated_fraction",
+                                                               "airspeed_median_mps", "height_below_sp_rms_m")})
+        assert lg["fw_airspd_trim_mps"] == pytest.approx(12.0) and lg["offboard_s"] > 100.0
+        assert lg["throttle_saturated_fraction"] < 0.1 and lg["height_below_sp_max_m"] < 10.0
+    assert not [f for f in rep["flags"] if "TECS" in f or "not-following" in f], rep["flags"]
+    for f in out.glob("uav*/px4.ulg"):     # 100-350 MB each
+        f.unlink()
 
 
 @needs_px4
@@ -516,3 +597,43 @@ def test_a_killed_px4_harness_leaves_no_px4_behind(tmp_path):
             p.kill()
         for k in children():
             os.kill(k, signal.SIGKILL)
+
+
+def test_the_harness_sees_px4_stop_flying_when_its_attitude_setpoint_turns_nan():
+    """GcsLink (the harness's ground-station link) marks an aircraft faulted when PX4's own
+    ATTITUDE_TARGET turns non-finite (PX4 1.15.4 SITL: TECS NaN at an OFFBOARD entry), so a run is
+    reported void (Px4Backend.error) instead of failing later as the companion's; a finite one never.
+    A stand-in PX4 on a real UDP socket at the port the link sends to."""
+    import socket as so
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import common as mav
+    from sitl.px4.harness import GCS_PORT_LOCAL, GcsLink, ports_free
+
+    index = next(i for i in range(40, 90) if not ports_free(i))
+    sock = so.socket(so.AF_INET, so.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", GCS_PORT_LOCAL + index))
+    sock.settimeout(5.0)
+
+    class Inst:
+        pass
+    inst = Inst()
+    inst.index, inst.sysid = index, index + 1
+    gcs = GcsLink(inst)
+    try:
+        _, gcs_addr = sock.recvfrom(1024)          # its heartbeat: where it listens
+        px4 = mav.MAVLink(None, srcSystem=inst.sysid, srcComponent=1)
+        px4.robust_parsing = True
+
+        def send(q, thrust):
+            sock.sendto(px4.attitude_target_encode(1000, 0, q, 0.0, 0.0, 0.0, thrust).pack(px4), gcs_addr)
+        for _ in range(20):
+            send([0.99, 0.1, 0.0, 0.0], 0.6)
+            time.sleep(0.01)
+        time.sleep(0.3)
+        assert gcs.snapshot().fault is None
+        send([float("nan")] * 4, 0.6)
+        assert _wait(lambda: gcs.snapshot().fault, 3.0)
+        assert "attitude setpoint went NaN" in gcs.snapshot().fault
+    finally:
+        gcs.close()
+        sock.close()

@@ -45,12 +45,14 @@ class _Vehicle:
 class Px4Backend:
     companion_module = "companion.process"
 
-    def __init__(self, scenario, launcher: Path, out_dir, speed_factor: float, sample_s: float = 0.5):
+    def __init__(self, scenario, launcher: Path, out_dir, speed_factor: float, sample_s: float = 0.5,
+                 keep_logs: bool = False):
         ids = [u.id for u in scenario.uavs]
         if ids != list(range(1, len(ids) + 1)):
             raise ConfigError("uavs[].id", f"PX4 SITL instance i has sysid i+1: ids must be 1..{len(ids)}",
                               "number the UAVs 1, 2, 3 ...")
         self.sc, self.out_dir, self.k, self.sample_s = scenario, Path(out_dir), speed_factor, sample_s
+        self.keep_logs = keep_logs      # each PX4's ULog to out_dir/uavN/px4.ulg at the end (orbit analyze reads it)
         self.work = Path(tempfile.mkdtemp(prefix="orbit-px4-"))
         self.instances = []
         for i, u in enumerate(scenario.uavs):
@@ -145,6 +147,8 @@ class Px4Backend:
         now = time.monotonic()
         for v, g in zip(self.vehicles, self.gcs):
             s = g.snapshot()
+            if s.fault is not None and self.error is None:
+                self.error = s.fault        # the run is void: the swarm harness stops and reports it
             if not math.isfinite(s.lat_deg):
                 continue
             x, y, _ = enu_from_geodetic(s.lat_deg, s.lon_deg, 0.0, self.sc.origin)
@@ -172,10 +176,17 @@ class Px4Backend:
             self._csv_file.close()
             self._csv_file = None
         import shutil
+        if self.keep_logs:
+            for inst, v in zip(self.instances, self.vehicles):
+                logs = sorted((inst.workdir / "rootfs" / "log").glob("*/*.ulg"))
+                if logs:
+                    dest = self.out_dir / f"uav{v.uav_id}"
+                    dest.mkdir(parents=True, exist_ok=True)
+                    shutil.move(str(logs[-1]), str(dest / "px4.ulg"))
         shutil.rmtree(self.work, ignore_errors=True)
 
 
-def backend_factory(px4: str | None):
+def backend_factory(px4: str | None, keep_logs: bool = False):
     """For :class:`sitl.swarm_harness.Swarm`'s ``backend``: resolves the launcher now (ConfigError)."""
     try:
         launcher = find_px4(px4)
@@ -183,5 +194,5 @@ def backend_factory(px4: str | None):
         raise ConfigError("--px4", str(exc), "set ORBIT_PX4 or --px4 to the px4-sitl launcher") from None
 
     def make(scenario, out_dir, speedup, sample_s):
-        return Px4Backend(scenario, launcher, out_dir, speedup, sample_s)
+        return Px4Backend(scenario, launcher, out_dir, speedup, sample_s, keep_logs=keep_logs)
     return make

@@ -147,6 +147,7 @@ class Truth:
     armed: bool = False
     orb_state: str = ""
     wall_s: float = 0.0
+    fault: str | None = None       # a PX4-internal fault seen on this link (its attitude setpoint went NaN)
 
 
 def px4_mode(custom_mode: int | None) -> str:
@@ -196,6 +197,12 @@ class GcsLink:
                     tr.t_boot_s, tr.lat_deg, tr.lon_deg = m.time_boot_ms / 1e3, m.lat / 1e7, m.lon / 1e7
                     tr.alt_msl_m, tr.rel_alt_m = m.alt / 1e3, m.relative_alt / 1e3
                     tr.vn_mps, tr.ve_mps, tr.wall_s = m.vx / 100.0, m.vy / 100.0, time.monotonic()
+                elif t == "ATTITUDE_TARGET" and m.get_srcComponent() == 1 and tr.fault is None:
+                    if not all(math.isfinite(v) for v in (*m.q, m.thrust)):
+                        # PX4 1.15.4 SITL under load: TECS' pitch integrator turns NaN at an OFFBOARD entry and
+                        # stays NaN (no rate setpoints from then on, in every mode): the aircraft is not flown
+                        tr.fault = (f"PX4 {self.sysid}: its own attitude setpoint went NaN at t={tr.t_boot_s:.1f} s "
+                                    "(TECS), so it flies the aircraft no more: a PX4 SITL fault, not the companion's")
                 elif t == "HEARTBEAT" and m.get_srcComponent() == 1:
                     tr.custom_mode, tr.armed = m.custom_mode, bool(m.base_mode & 128)
                 elif t == "NAMED_VALUE_INT":
