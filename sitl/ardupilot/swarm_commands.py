@@ -39,16 +39,9 @@ class CommandsMixin:
     def set_param(self, v: ApVehicle, name: str, value: float, timeout_s: float = 10.0) -> bool | None:
         """True: set (echoed back); False: ArduPlane echoed another value; None: no answer (unknown name
         or a busy machine: PARAM_SET is re-sent every second until ``timeout_s``)."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            v.params.pop(name, None)
-            v.conn.mav.param_set_send(v.sysid, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
-            step = min(end, time.monotonic() + 1.0)
-            while time.monotonic() < step:
-                if name in v.params:
-                    return abs(v.params[name] - value) <= 1e-3 * max(1.0, abs(value))
-                time.sleep(0.01)
-        return None
+        from ..mavparam import set_param_echoed
+        return set_param_echoed(v.conn, v.sysid, name, value, lambda: v.params.get(name),
+                                lambda: v.params.pop(name, None), timeout_s)
 
     def _rates(self, v: ApVehicle) -> None:
         for msg_id, hz in ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10), (mavlink.MAVLINK_MSG_ID_ATTITUDE, 10),

@@ -243,19 +243,17 @@ class GcsLink:
 
     def set_param(self, name: str, value: float, timeout_s: float = 10.0) -> None:
         """PARAM_SET of a REAL32 parameter, re-sent until PX4 echoes the value (PARAM_VALUE)."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
+        from ..mavparam import set_param_echoed
+
+        def echoed():
+            with self._lock:
+                return self.params.get(name)
+
+        def forget():
             with self._lock:
                 self.params.pop(name, None)
-            self.conn.mav.param_set_send(self.sysid, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
-            t_resend = time.monotonic() + 1.0
-            while time.monotonic() < t_resend:
-                with self._lock:
-                    got = self.params.get(name)
-                if got is not None and abs(got - value) < 1e-3:
-                    return
-                time.sleep(0.05)
-        raise TimeoutError(f"PX4 {self.sysid}: {name} = {value:g} not confirmed")
+        if set_param_echoed(self.conn, self.sysid, name, value, echoed, forget, timeout_s) is not True:
+            raise TimeoutError(f"PX4 {self.sysid}: {name} = {value:g} not confirmed")
 
     def take_off(self, alt_m: float, timeout_s: float, trim_mps: float | None = None) -> None:
         """Arm (retried while PX4 refuses: its estimator settles ~35 s), then a runway takeoff to
