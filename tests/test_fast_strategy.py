@@ -150,3 +150,73 @@ def test_the_peer_speed_reaches_the_law_from_the_message():
     out = decode_orbit(msg)
     assert not isinstance(out, str)
     assert out.peer_state().v_mps == pytest.approx(11.5)
+
+
+def _cruiser(uid, r_m, polar_rad, v_mps=12.0, heading_off_rad=0.0):
+    """A peer cruising in on its radial line at polar angle ``polar_rad``, ``r_m`` from the centre."""
+    from companion.law.types import PeerState
+    x, y = r_m * math.cos(polar_rad), r_m * math.sin(polar_rad)
+    return PeerState(uid, x, y, polar_rad + math.pi + heading_off_rad, Mode.CRUISE, x, y, float("nan"), v_mps)
+
+
+def test_follow_a_uav_ahead_on_a_neighbouring_radial_line():
+    """Rule 4 on radial lines apart: flying in, the distance between two UAVs is at least the
+    difference of their distances to the centre, so one far enough nearer the centre is followed
+    whatever side of our line it is on, within the spread, the gap widened for the loops' centres."""
+    p = _params("fast")
+    law = CoordinationLaw(1, p)
+    ax, ay = 3000.0, 0.0
+    need = law._follow_gap_m
+    for polar in (0.0, 0.15, -0.15, 0.5):
+        gap = need + 2.0 * p.r_l_m * math.sin(0.5 * abs(polar))
+        assert law._followable(ax, ay, _cruiser(2, 3000.0 - gap - 1.0, polar))
+        assert not law._followable(ax, ay, _cruiser(2, 3000.0 - gap + 1.0, polar))
+    assert not law._followable(ax, ay, _cruiser(2, 3000.0 - 2.0 * need, 0.7))          # beyond the spread
+    assert not law._followable(ax, ay, _cruiser(2, 3000.0 - 2.0 * need, 0.1, heading_off_rad=0.4))  # not flying in
+    assert not law._followable(ax, ay, _cruiser(2, 3000.0 + 2.0 * need, 0.0))          # behind us
+
+
+def test_predicted_passing_counts_the_loop_each_may_begin_on_its_right():
+    """Rule 5: a UAV that may still loop occupies, beside its track, the right loop it would begin
+    (a disc of R_l centred R_l to the right of its course), not a disc of 2 R_l all round. Two UAVs
+    flying in abreast at one speed on converging radial lines, either side: the loops then need
+    them 2 R_l + s + hysteresis apart up to their Decision Points (4 R_l + ... before), and the
+    final arcs (discs of l_a about the FCPs) 2 l_a + s + hysteresis at their FCPs."""
+    p = _params("fast")
+    law = CoordinationLaw(1, p)
+    law._own_v = 12.0
+    base = p.safety_distance_m + p.coordination.block_hysteresis_m
+    r_l, l_a = p.r_l_m, p.l_a_m
+    assert 2.0 * r_l + base < 2.0 * l_a + base < 4.0 * r_l + base    # (the paper airframe, R_o 1 km)
+
+    def clear_at_fcp(gap_m, side):
+        half = math.asin(0.5 * gap_m / p.d_fcp_m)         # the chord between the two lines at the FCP
+        return law._passes_clear(3000.0, 0.0, _cruiser(2, 3000.0, side * 2.0 * half))
+
+    for side in (1.0, -1.0):
+        assert clear_at_fcp(2.0 * l_a + base + 10.0, side)    # refused by 2 R_l all round
+        assert not clear_at_fcp(2.0 * l_a + base - 10.0, side)
+
+
+def test_a_looping_peer_beside_our_path_counts_against_the_right_loop_we_may_begin():
+    """Rule 6: a loop we may begin before our Decision Point is a right loop, so a peer's loiter
+    circle on our left needs only R_l + s + hysteresis from our path (its own radius, and s), one on
+    our right 3 R_l + s + hysteresis, as the paper's 2 R_l all round asked of both sides."""
+    from companion.law.geometry import leave_point
+    from companion.law.types import PeerState
+    p = _params("fast")
+    law = CoordinationLaw(1, p)
+    r_l = p.r_l_m
+    base = r_l + p.safety_distance_m + p.coordination.block_hysteresis_m
+
+    def looping_at(cx, cy):
+        th = 0.3                                   # any pose on the clockwise circle about (cx, cy)
+        x, y = cx - r_l * math.sin(th), cy + r_l * math.cos(th)
+        lx, ly = leave_point(cx, cy, r_l)
+        return PeerState(2, x, y, th, Mode.INITIAL_LOITER, lx, ly, float("nan"), 10.0)
+
+    # we fly in from (3000, 0) along -x: our right is +y
+    assert law._clear_of_loiter(3000.0, 0.0, looping_at(2800.0, -(base + 5.0)))
+    assert not law._clear_of_loiter(3000.0, 0.0, looping_at(2800.0, -(base - 5.0)))
+    assert not law._clear_of_loiter(3000.0, 0.0, looping_at(2800.0, base + 5.0))
+    assert law._clear_of_loiter(3000.0, 0.0, looping_at(2800.0, base + 2.0 * r_l + 5.0))

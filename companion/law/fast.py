@@ -41,9 +41,9 @@ _TURN_SAVING_M = 1.0
 #: the start turn's side is chosen this long after the start (s), once the peers' messages are in
 #: (they come at 5 Hz); until then the UAV turns right, as the paper's
 _TURN_DECISION_S = 1.0
-#: a peer followed on the corridor may be this far off our radial line (in loiter radii)
-_FOLLOW_LATERAL_RL = 0.5
-#: and its course within this of ours (rad) while it cruises
+#: a peer followed on the corridor: its radial line within this of ours (rad)
+_FOLLOW_SPREAD_RAD = 0.6
+#: and, while it cruises, its course within this of inbound on its line (rad)
 _FOLLOW_HEADING_RAD = 0.3
 
 
@@ -87,7 +87,6 @@ class FastLaw(FastPredictions, CoordinationLaw):
         s = params.safety_distance_m
         # two right loiter circles begun this far apart on one line are disjoint by s (rule 4)
         self._follow_gap_m = 2.0 * params.r_l_m + 2.0 * s + k.block_hysteresis_m
-        self._follow_lateral_m = _FOLLOW_LATERAL_RL * params.r_l_m
         self._circle_clear_m = 2.0 * params.r_l_m + s + k.block_hysteresis_m
         r_o = params.circle.radius_m
         self._ahead_rad = self._guard_m / r_o
@@ -250,25 +249,27 @@ class FastLaw(FastPredictions, CoordinationLaw):
         return self._passes_clear(ax, ay, j) or self._clear_of_loiter(ax, ay, j)
 
     def _followable(self, ax: float, ay: float, j: PeerState) -> bool:
-        """Rule 4: j flies straight in ahead of us on our radial line (or is in its final approach
-        from it), the same way, far enough ahead that two loiters begun now would be disjoint."""
+        """Rule 4: j flies straight in on its own radial line (cruise, heading within
+        ``_FOLLOW_HEADING_RAD`` of inbound, or its final approach) nearer the centre than us by at
+        least the follow gap, widened for the angle between the two radial lines, so that two
+        loops begun now would be disjoint by ``s``. Both flying radially in, the distance between
+        the two is at least the difference of their distances to the centre, which cannot shrink
+        while we fly no faster than j."""
         if j.mode is not Mode.CRUISE and j.mode is not Mode.FINAL_APPROACH:
             return False
         d_me = math.hypot(ax, ay)
-        if d_me <= 0.0:
+        d_j = math.hypot(j.x_m, j.y_m)
+        if d_me <= 0.0 or d_j <= 0.0:
             return False
-        ux, uy = -ax / d_me, -ay / d_me                 # our inbound direction
-        along = (j.x_m - ax) * ux + (j.y_m - ay) * uy   # how far ahead of us j is, along our line
-        lateral = abs((j.x_m - ax) * uy - (j.y_m - ay) * ux)
-        # in its final arc it leaves the line by at most R_l (1 - cos psi) < R_l
-        lat_max = self.p.r_l_m if j.mode is Mode.FINAL_APPROACH else self._follow_lateral_m
-        if lateral > lat_max or along < self._follow_gap_m:
+        spread = abs(wrap_pi(math.atan2(j.y_m, j.x_m) - math.atan2(ay, ax)))
+        if spread > _FOLLOW_SPREAD_RAD:
             return False
-        if math.hypot(j.x_m - ax, j.y_m - ay) < self._follow_gap_m:
+        if j.mode is Mode.CRUISE and abs(wrap_pi(j.theta_rad - math.atan2(-j.y_m, -j.x_m))) > _FOLLOW_HEADING_RAD:
             return False
-        if j.mode is Mode.CRUISE and abs(wrap_pi(j.theta_rad - math.atan2(uy, ux))) > _FOLLOW_HEADING_RAD:
-            return False
-        return True
+        # two right loops begun at anchors this far apart: their centres, R_l to the right of headings
+        # ``spread`` apart, are at most 2 R_l sin(spread / 2) nearer than the anchors
+        need = self._follow_gap_m + 2.0 * self.p.r_l_m * math.sin(0.5 * spread)
+        return d_me - d_j >= need and math.hypot(j.x_m - ax, j.y_m - ay) >= need
 
     # ------------------------------------------------------------------ commands
 

@@ -60,6 +60,7 @@ class FastPredictions:
         theirs = self._track(j.x_m, j.y_m, j.v_mps, fa, fa and d_j <= p.d_fcp_m + 1.0)
         base = p.safety_distance_m + self._hyst_m
         for (a0, a1, ax0, ay0, avx, avy, ar, ae) in mine:
+            sa = self._shapes(avx, avy, ar, ae)
             for (b0, b1, bx0, by0, bvx, bvy, br, be) in theirs:
                 t0, t1 = max(a0, b0), min(a1, b1)
                 if t1 < t0:
@@ -68,11 +69,35 @@ class FastPredictions:
                 rx = (ax0 + avx * (t0 - a0)) - (bx0 + bvx * (t0 - b0))
                 ry = (ay0 + avy * (t0 - a0)) - (by0 + bvy * (t0 - b0))
                 dvx, dvy = avx - bvx, avy - bvy
-                dv2 = dvx * dvx + dvy * dvy
-                tc = 0.0 if dv2 <= 0.0 else min(max(-(rx * dvx + ry * dvy) / dv2, 0.0), t1 - t0)
-                if math.hypot(rx + dvx * tc, ry + dvy * tc) - ar - br < base + ae + be:
-                    return False
+                span = t1 - t0
+                for (oax, oay, ra) in sa:
+                    for (obx, oby, rb) in self._shapes(bvx, bvy, br, be):
+                        # each shape moves with its UAV at a fixed offset on the piece
+                        if self._apart(rx + oax - obx, ry + oay - oby, dvx, dvy, span) - ra - rb < base:
+                            return False
         return True
+
+    def _shapes(self, vx: float, vy: float, radius_m: float, reach_m: float) -> list[tuple[float, float, float]]:
+        """What a piece of a track may occupy, as discs about the UAV's position: ``(offset x, offset
+        y, radius)``. The UAV itself (its piece's radius), and, where it may still begin a loop
+        (``reach_m`` > 0), the right loop it would fly: a disc of radius R_l centred R_l to the
+        right of its course."""
+        out = [(0.0, 0.0, radius_m)]
+        if reach_m > 0.0:
+            v = math.hypot(vx, vy)
+            if v <= 0.0:
+                out.append((0.0, 0.0, radius_m + reach_m))
+            else:
+                r_l = self.p.r_l_m
+                out.append((vy / v * r_l, -vx / v * r_l, r_l))
+        return out
+
+    @staticmethod
+    def _apart(rx: float, ry: float, dvx: float, dvy: float, span_s: float) -> float:
+        """Smallest distance of ``(rx, ry) + (dvx, dvy) t`` over ``t`` in ``[0, span_s]``."""
+        dv2 = dvx * dvx + dvy * dvy
+        tc = 0.0 if dv2 <= 0.0 else min(max(-(rx * dvx + ry * dvy) / dv2, 0.0), span_s)
+        return math.hypot(rx + dvx * tc, ry + dvy * tc)
 
     # ------------------------------------------------------------------ rule 6: clear of a loiter circle
 
@@ -105,8 +130,12 @@ class FastPredictions:
         dp = (ax * p.d_dp_m / d, ay * p.d_dp_m / d)
         fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
         base = r_l + p.safety_distance_m + self._hyst_m
+        # a loop we begin before our DP is a right loop: its circle's centre R_l to the right of our path
+        rx, ry = -ay / d * r_l, ax / d * r_l
         for cx, cy in self._loiter_centres(j):
-            if dist_point_segment(cx, cy, ax, ay, dp[0], dp[1]) < base + 2.0 * r_l:
+            if dist_point_segment(cx, cy, ax, ay, dp[0], dp[1]) < base:
+                return False
+            if dist_point_segment(cx, cy, ax + rx, ay + ry, dp[0] + rx, dp[1] + ry) < base + r_l:
                 return False
             if dist_point_segment(cx, cy, dp[0], dp[1], fcp[0], fcp[1]) < base:
                 return False
