@@ -16,12 +16,13 @@ gates kept, made faster by six rules. Pure like :mod:`companion.law` (no I/O, no
    clearance rule, predicted at the Decision Point from the peers' slots (moving at ``omega_c``),
    will be free, with the guard free ahead at arrival; in a clearance loop at the DP, the fastest
    loop speed bringing it back as a free slot passes. The DP's clearance rule itself is unchanged.
-4. **Follow, don't yield.** A peer ahead on the same radial line, flying in the same way, at least
-   ``2 R_l + 2 s + hysteresis`` ahead, does not block: the UAV follows it no faster than it flies.
+4. **Follow, don't yield.** A peer flying in on a radial line within 0.6 rad of ours, nearer the
+   centre by at least ``2 R_l + 2 s + hysteresis`` (widened for the angle between the lines), does
+   not block: the UAV follows it no faster than it flies.
 5. **Predicted passing.** A peer flying in does not block when, at the speeds both fly now, the two
-   stay apart by ``s`` plus the reach of the loops either may still begin until one is on the circle.
-6. **Clear of a looping peer's circle.** A looping peer does not block when our whole path stays
-   clear of its loiter circle by ``s`` plus the reach of our own loops.
+   stay apart by ``s``, and so do the right loops either may still begin, until one is on the circle.
+6. **Clear of a looping peer's circle.** A looping peer does not block when our whole path, and the
+   right loop we may begin on it before our Decision Point, stay clear of its loiter circle by ``s``.
 """
 from __future__ import annotations
 

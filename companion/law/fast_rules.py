@@ -22,8 +22,8 @@ class FastPredictions:
         """The nominal future of a UAV flying straight in along its radial line at ``v``, then its final
         arc (a disc of radius l_a about its FCP), then on the circle (gone): pieces
         ``(t0_s, t1_s, x0, y0, vx, vy, radius_m, reach_m)``, ``reach_m`` being how far a loop it may
-        begin there can take it (2 R_l before its Decision Point, 0 once ``committed`` to its final
-        approach: that never loops). ``turning``: already in its final arc here."""
+        begin there can take it (2 R_l before its Decision Point: :meth:`_shapes` places that loop on
+        its right; 0 once ``committed`` to its final approach: that never loops). ``turning``: already in its final arc here."""
         p = self.p
         v = max(v, p.airframe.v_min_mps)
         arc_s = p.l_a_m / v
@@ -42,11 +42,12 @@ class FastPredictions:
 
     def _passes_clear(self, ax: float, ay: float, j: PeerState) -> bool:
         """Rule 5: j flies straight in (cruise or final approach) and, at the speeds both fly now, the
-        two stay apart by the reach of the loops either may still begin (2 R_l each before its
-        Decision Point, none in a final approach) plus s and the hysteresis, until one is on the
-        circle. Then j does not block: the prediction is re-made every tick, and should a speed
-        change or a loop break it, the paper's rule takes over while the two are still that far
-        apart, so any loop then begun is clear of the other by s."""
+        two stay apart by s and the hysteresis, and so do the loops either may still begin (before
+        its Decision Point each occupies the right loop it would begin: :meth:`_shapes`; none in a
+        final approach), until one is on the circle. Then j does not block: the prediction is
+        re-made every tick, and should a speed change or a loop break it, the paper's rule takes
+        over while the two are still that far apart, so any loop then begun is clear of the other
+        by s."""
         if j.mode is not Mode.CRUISE and j.mode is not Mode.FINAL_APPROACH:
             return False
         if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.v_mps)):
@@ -112,8 +113,9 @@ class FastPredictions:
 
     def _clear_of_loiter(self, ax: float, ay: float, j: PeerState) -> bool:
         """Rule 6: j loops on a loiter circle (initial loiter or collision avoidance) and our whole
-        path to the circle stays clear of that circle by s plus the reach of any loop we may begin
-        (2 R_l before our Decision Point, 0 after; our final arc within l_a of our FCP). While j
+        path to the circle stays clear of that circle by s, and so does any loop we may begin (before
+        our Decision Point a right loop: a disc of R_l centred R_l to the right of our path; none
+        after; our final arc within l_a of our FCP). While j
         loops nothing of ours can come near it; when it leaves, it decides by the rules with us in
         view, as any UAV at its Leave Point."""
         if j.mode is not Mode.INITIAL_LOITER and j.mode is not Mode.COLLISION_AVOIDANCE:
