@@ -78,6 +78,11 @@ def run_case(case: dict) -> dict:
         deadlock = (not converged) and (res.t_end_s - last_join) >= case["stall_loops"] * loop_s
         t_all = last_join if converged else None
         ca = sum(1 for tr in res.transitions if tr.mode == "COLLISION_AVOIDANCE")
+        # what the UAV that joined last waited for: its loops, and why it began the first
+        last_id = max(joins, key=joins.get) if joins else None
+        loops = [tr.reason for tr in res.transitions if tr.uav_id == last_id and tr.mode == "COLLISION_AVOIDANCE"]
+        last_wait = "" if not loops else ("clearance" if "clearance" in loops[0] else "corridor")
+        alone = _alone_s(p, starts, dt, t_max) if case.get("alone") else None
         ok = converged and res.violation_steps == 0 and res.bound_violations == 0
         status = "ok" if ok else ("deadlock" if deadlock else "timeout" if not converged else
                                   "separation" if res.violation_steps else "bounds")
@@ -86,12 +91,29 @@ def run_case(case: dict) -> dict:
                                                                  and bound.swarm_s > 0 else None),
                    slowest_id=bound.slowest_id, min_sep_m=res.min_sep_m,
                    min_sep_ratio=res.min_sep_m / p.safety_distance_m, violation_steps=res.violation_steps,
-                   bound_violations=res.bound_violations, ca_loops=ca, last_join_s=last_join, sim_s=res.t_end_s,
+                   bound_violations=res.bound_violations, ca_loops=ca, last_join_s=last_join, last_id=last_id,
+                   last_loops=len(loops), last_wait=last_wait,
+                   ratio_alone=None if alone is None else alone / bound.swarm_s,
+                   wait_s=None if alone is None or t_all is None else t_all - alone, sim_s=res.t_end_s,
                    error="")
     except Exception as exc:   # a bug or an impossible draw: recorded, the campaign goes on
         row.update(status="error", ok=False, converged=False, deadlock=False, error=f"{type(exc).__name__}: {exc}")
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _alone_s(p: LawParams, starts: list, dt_s: float, t_max_s: float) -> float:
+    """The time the slowest UAV of a swarm takes onto the circle flying alone (its law with no
+    peers): what the swarm's time would be without any waiting (inf if one never arrives)."""
+    from sitl.generate import make_scenario
+    from sitl.kinematic import simulate
+
+    worst = 0.0
+    for u in starts:
+        r = simulate(make_scenario("alone", p, [u], dt_s=dt_s, t_max_s=t_max_s, settle_s=0.0), record=False)
+        t = [tr.t_s for tr in r.transitions if tr.mode == "ON_CIRCLE"]
+        worst = max(worst, t[0] if t else math.inf)
+    return worst
 
 
 def run_cases(cases: list[dict]) -> list[dict]:
@@ -195,6 +217,9 @@ def add_arguments(p) -> None:
     p.add_argument("--fast-arc-turn-fraction", dest="fast_arc_turn_fraction",
                    help="fast's loiters and final arc at the speed turning at this fraction of omega_max; default "
                         "0.8, the law's (0.96 leaves too little authority for a real airframe: ideal kinematics only)")
+    p.add_argument("--alone", action="store_true", default=None,
+                   help="also fly each UAV of every swarm alone: columns ratio_alone (the slowest alone / the bound) "
+                        "and wait_s (the swarm's time less that)")
     p.add_argument("--settle-s", dest="settle_s", help="fly on this long after all are on the circle; default 60")
     p.add_argument("--n-frac-cap", dest="n_frac_cap", help="N at most this fraction of the capacity; default 0.6")
     p.add_argument("--dt-turn-rad", dest="dt_turn_rad", help="step as turn per step: dt = this / omega_max; default 0.02")
@@ -303,7 +328,7 @@ def run(args) -> int:
                    settings={"runs": spec.runs, "seed": spec.seed, "n_frac_cap": spec.n_frac_cap,
                              "dt_turn_rad": spec.dt_turn_rad, "t_max_s": spec.t_max_s, "settle_s": spec.settle_s,
                              "stall_loops": spec.stall_loops, "spacing": spec.spacing,
-                             "fast_arc_turn_fraction": spec.fast_arc_turn_fraction})
+                             "fast_arc_turn_fraction": spec.fast_arc_turn_fraction, "alone": spec.alone})
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if not args.no_plots:
         plot(out, rows, nmax)

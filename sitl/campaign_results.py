@@ -12,6 +12,10 @@ from companion.law.params import ConfigError, LawParams
 from .campaign_spec import COLUMNS, capacity
 
 
+#: issue 12's target for the worst swarm (time all on the circle / bound); the summary says what the
+#: swarms beyond it waited for
+TAIL_RATIO = 1.6
+
 # ----------------------------------------------------------------------------- outputs
 
 
@@ -46,6 +50,17 @@ def summarize_rows(rows: list[dict]) -> dict:
         "min_separation_m": min((r["min_sep_m"] for r in rows if r.get("min_sep_m") is not None), default=None),
         "min_separation_over_safety_min": min(seps) if seps else None,
     }
+    # the tail beyond the issue's 1.6x target: what its last UAV waited for (none, clearance, corridor)
+    tail = [r for r in rows if r.get("ratio") is not None and r["ratio"] > TAIL_RATIO]
+    out["tail_ratio"] = TAIL_RATIO
+    out["tail_runs"] = len(tail)
+    out["tail_last_waited_for"] = {k: sum(1 for r in tail if (r.get("last_wait") or "none") == k)
+                                   for k in ("none", "clearance", "corridor")}
+    alone = [r["ratio_alone"] for r in rows if r.get("ratio_alone") is not None]
+    if alone:
+        out["ratio_alone_median"] = _quantile(alone, 0.5)
+        out["ratio_alone_max"] = max(alone)
+        out["runs_alone_beyond_tail_ratio"] = sum(1 for x in alone if x > TAIL_RATIO)
     if len(strategies) > 1:
         out["by_strategy"] = {k: summarize_rows([r for r in rows if str(r.get("strategy")) == k]) for k in strategies}
     return out
@@ -62,9 +77,10 @@ def _formatted(r: dict) -> dict:
     return {k: ("" if r.get(k) is None else (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r[k])) for k in COLUMNS}
 
 
-_INT_COLS = {"case", "seed", "n", "n_cap", "slowest_id", "violation_steps", "bound_violations", "ca_loops"}
+_INT_COLS = {"case", "seed", "n", "n_cap", "slowest_id", "violation_steps", "bound_violations", "ca_loops",
+             "last_id", "last_loops"}
 _BOOL_COLS = {"ok", "converged", "deadlock"}
-_STR_COLS = {"strategy", "status", "error"}
+_STR_COLS = {"strategy", "status", "error", "last_wait"}
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -201,6 +217,14 @@ def _print(s: dict, out: Path) -> None:
             f"command-bound violations in {s['runs_with_bound_violations']} runs")
     c.print(f"time all on circle / bound: median {f(s['ratio_median'])}, p90 {f(s['ratio_p90'])}, "
             f"max {f(s['ratio_max'])}, min {f(s['ratio_min'])} ({s['runs_faster_than_bound']} below 1)")
+    w = s.get("tail_last_waited_for") or {}
+    c.print(f"beyond {s.get('tail_ratio', TAIL_RATIO):g}x the bound: {s.get('tail_runs', 0)} runs; their last UAV "
+            f"waited for: nothing {w.get('none', 0)}, a clearance refusal {w.get('clearance', 0)}, "
+            f"a blocked corridor {w.get('corridor', 0)}")
+    if s.get("ratio_alone_median") is not None:
+        c.print(f"each UAV alone, the slowest / bound: median {f(s['ratio_alone_median'])}, max "
+                f"{f(s['ratio_alone_max'])}; beyond {s.get('tail_ratio', TAIL_RATIO):g}x alone: "
+                f"{s['runs_alone_beyond_tail_ratio']} runs")
     by = s.get("by_strategy") or {}
     for name in sorted(by) if len(by) > 1 else []:
         b = by[name]

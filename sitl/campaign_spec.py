@@ -38,12 +38,14 @@ RUN_DEFAULTS: dict[str, Any] = {
     "nmax_c": [],                # c values for the ring N_max (tools/nmax.py's method); [] = skip
     "spacing": "slots",          # coordination.spacing of every swarm: slots | even (acts once all are on)
     "fast_arc_turn_fraction": 0.8,   # fast's loiters and final arc turn at this fraction of omega_max
+    "alone": False,              # also fly each UAV of a swarm alone: the law's own time, without waiting
 }
 INT_KEYS = {"n", "runs", "seed"}
 COLUMNS = ("case", "seed", "strategy", "n", "radius_m", "v_c_mps", "v_min_mps", "v_max_mps", "omega_max_radps",
            "clearance_c", "safety_distance_m", "r_l_m", "n_cap", "dt_s", "t_max_s", "status", "ok", "converged",
            "deadlock", "t_all_s", "bound_s", "ratio", "slowest_id", "min_sep_m", "min_sep_ratio",
-           "violation_steps", "bound_violations", "ca_loops", "last_join_s", "sim_s", "wall_s", "error")
+           "violation_steps", "bound_violations", "ca_loops", "last_join_s", "last_id", "last_loops", "last_wait",
+           "ratio_alone", "wait_s", "sim_s", "wall_s", "error")
 
 #: the law's field names to the campaign's keys (an error names what the user wrote)
 _FLAG_OF = {"radius_m": "radius_m", "v_c_mps": "v_c_mps", "v_max_mps": "v_max_frac", "v_min_mps": "v_min_frac",
@@ -72,6 +74,7 @@ class Spec:
     nmax_c: tuple[float, ...] = ()
     spacing: str = "slots"
     fast_arc_turn_fraction: float = 0.8
+    alone: bool = False
     source: dict = field(default_factory=dict)
 
     def sweeps(self) -> list[dict[str, Any]]:
@@ -144,6 +147,13 @@ def make_spec(data: Any, source: str = "spec") -> Spec:
                     raise ConfigError(f"nmax_c[{i}]", f"must be a number > 1, got {x!r}", "write e.g. 1.5,2,3")
                 out.append(x)
             run[k] = tuple(out)
+            continue
+        if k == "alone":
+            if isinstance(v, str) and v.lower() in ("true", "false", "1", "0", "yes", "no"):
+                v = v.lower() in ("true", "1", "yes")
+            if not isinstance(v, bool):
+                raise ConfigError(k, f"must be true or false, got {v!r}", "write alone: true")
+            run[k] = v
             continue
         if k == "spacing":
             if v not in SPACINGS:
@@ -241,7 +251,7 @@ def make_cases(spec: Spec) -> list[dict]:
             case["seed"] = rng.randrange(2 ** 31)
             case.update(dt_turn_rad=spec.dt_turn_rad, t_max_s=spec.t_max_s, settle_s=spec.settle_s,
                         stall_loops=spec.stall_loops, spacing=spec.spacing,
-                        fast_arc_turn_fraction=spec.fast_arc_turn_fraction)
+                        fast_arc_turn_fraction=spec.fast_arc_turn_fraction, alone=spec.alone)
             # each swarm once per strategy listed: the same parameters and starts, consecutive cases
             strategies = spec.params["strategy"]
             for st in (strategies if isinstance(strategies, list) else [strategies]):

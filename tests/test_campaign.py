@@ -158,3 +158,44 @@ def test_a_strategy_sweep_flies_the_same_swarms_and_paper_is_unchanged_beside_fa
         assert paper["strategy"] == "paper" and float(paper["t_all_s"]) == pytest.approx(r["t_all_s"], rel=1e-5)
         assert float(paper["min_sep_m"]) == pytest.approx(r["min_sep_m"], rel=1e-5)
     assert rc == (0 if all(r["ok"] == "True" for r in rows) else 1)
+
+
+def test_each_row_says_what_its_last_uav_waited_for_and_alone_how_long_it_would_have_taken(tmp_path, capsys):
+    """The columns that split a swarm's time into the law's own path and the waiting: the UAV that
+    joined last, its loops and why it began the first (every run); with ``--alone`` each UAV flown
+    without peers, the slowest of them against the bound, and the time the swarm lost to waiting."""
+    out = tmp_path / "a"
+    rc = main(["campaign", "--runs", "8", "--seed", "4", "--n", "3-6", "--strategy", "paper", "--alone",
+               "--workers", "2", "--quiet", "--no-plots", "--out", str(out)])
+    rows = _rows(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert rc in (0, 1) and len(rows) == 8
+    for r in rows:
+        if r["converged"] != "True":
+            continue
+        assert 1 <= int(r["last_id"]) <= int(r["n"])
+        assert float(r["last_join_s"]) == pytest.approx(float(r["t_all_s"]))
+        assert (r["last_wait"] == "") == (int(r["last_loops"]) == 0)
+        assert r["last_wait"] in ("", "clearance", "corridor")
+        assert int(r["last_loops"]) <= int(r["ca_loops"])
+        alone_s = float(r["ratio_alone"]) * float(r["bound_s"])
+        assert float(r["wait_s"]) == pytest.approx(float(r["t_all_s"]) - alone_s, abs=1e-2)
+        assert 0.9 < float(r["ratio_alone"]) < 3.0
+    # the paper's law waits in most swarms (it loops right at the start and yields on its corridor)
+    assert sum(int(r["last_loops"]) > 0 for r in rows) >= 1
+    tail = [r for r in rows if r["ratio"] and float(r["ratio"]) > 1.6]
+    assert summary["tail_runs"] == len(tail) == sum(summary["tail_last_waited_for"].values())
+    assert summary["runs_alone_beyond_tail_ratio"] == sum(float(r["ratio_alone"]) > 1.6 for r in rows if r["ratio_alone"])
+    printed = capsys.readouterr().out
+    assert "waited for" in printed and "alone" in printed
+    # without --alone the two columns stay empty and nothing extra is flown
+    main(["campaign", "--runs", "2", "--seed", "4", "--n", "3-6", "--quiet", "--no-plots", "--out", str(tmp_path / "b")])
+    assert all(r["ratio_alone"] == "" and r["wait_s"] == "" for r in _rows(tmp_path / "b"))
+
+
+def test_a_bad_alone_setting_names_it(tmp_path, capsys):
+    spec = tmp_path / "bad.yaml"
+    spec.write_text("runs: 2\nalone: maybe\n")
+    assert main(["campaign", str(spec), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "alone" in err and not (tmp_path / "o").exists()
