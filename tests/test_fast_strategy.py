@@ -220,3 +220,24 @@ def test_a_looping_peer_beside_our_path_counts_against_the_right_loop_we_may_beg
     assert not law._clear_of_loiter(3000.0, 0.0, looping_at(2800.0, -(base - 5.0)))
     assert not law._clear_of_loiter(3000.0, 0.0, looping_at(2800.0, base + 5.0))
     assert law._clear_of_loiter(3000.0, 0.0, looping_at(2800.0, base + 2.0 * r_l + 5.0))
+
+
+def test_a_uav_facing_the_centre_just_past_its_leave_point_leaves_at_once():
+    """Started 0.2 rad past its Leave Point (the centre 0.2 rad to its left): the paper's law waits a
+    whole right loop for the next pass; fast leaves after its one second, its corridor starting
+    where it is. With a peer loitering across that corridor it loops its initial circle from there,
+    as from a Leave Point."""
+    start = [UavStart(1, 3000.0, 0.0, math.pi - 0.2)]
+    paper, r_paper = _fly(start, "paper")
+    fast, r_fast = _fly(start, "fast")
+    leave = [t for t in fast.transitions if t.mode == "CRUISE"]
+    assert leave[0].t_s < 1.5 and "facing the centre" in leave[0].reason
+    p = _params("fast")
+    loop_s = 2.0 * math.pi * p.r_l_m / 10.0
+    assert [t.t_s for t in paper.transitions if t.mode == "CRUISE"][0] > 0.8 * loop_s
+    assert r_fast < 1.1 < r_paper
+    # a peer in its initial loiter 4 R_l ahead on that corridor: blocked, loops on (no separation loss: _fly)
+    pair = start + [UavStart(2, 3000.0 - 4.0 * p.r_l_m, 0.0, math.pi / 2)]
+    res, _ = _fly(pair, "fast")
+    first = [t for t in res.transitions if t.uav_id == 1 and t.mode != "INITIAL_LOITER"][0]
+    assert first.mode == "COLLISION_AVOIDANCE" and "facing the centre" in first.reason

@@ -11,7 +11,8 @@ gates kept, made faster by six rules. Pure like :mod:`companion.law` (no I/O, no
    initial loiter switches to the *left* loiter circle through its pose when that reaches the
    radial line to the centre sooner, keeps the circle's safety margin, stays ``2 R_l + s`` (centre
    to centre) from both loiter circles through every visible peer's pose and ``3 R_l + s`` from the
-   path of every peer flying in. Its anchor is then that circle's Leave Point.
+   path of every peer flying in. Its anchor is then that circle's Leave Point. A UAV that started
+   facing the centre just past its Leave Point leaves from where it is then, as from a Leave Point.
 3. **Speed for a free slot.** In cruise the fastest speed in ``[v_min, v_max]`` at which the
    clearance rule, predicted at the Decision Point from the peers' slots (moving at ``omega_c``),
    will be free, with the guard free ahead at arrival; in a clearance loop at the DP, the fastest
@@ -70,6 +71,7 @@ class FastMemory(Memory):
 
     ccw: bool = False              # the loiter circle being flown turns left (counter-clockwise)
     turn_chosen: bool = False      # the start turn's side is decided
+    facing: bool = False           # started facing the centre, just past the Leave Point (rule 2)
     t_start: float = NAN
     following: tuple[int, ...] = ()
 
@@ -121,10 +123,20 @@ class FastLaw(FastPredictions, CoordinationLaw):
         if mode is Mode.INITIAL_LOITER:
             if m.exiting:
                 return self._fly_out(x, y, th, transitioned)
-            if not m.turn_chosen and t_s - m.t_start >= _TURN_DECISION_S:
-                transitioned = self._choose_turn(x, y, th, peers) or transitioned
             e = wrap_pi(math.atan2(-y, -x) - th)   # bearing to the centre minus heading
             tol = self.p.coordination.leave_tolerance_rad
+            if m.facing and t_s - m.t_start >= _TURN_DECISION_S:
+                # started just past the Leave Point, facing the centre: the paper waits a whole loop
+                # for the next pass; we leave from here, as from a Leave Point, the corridor
+                # starting where we are (the decision and its rules are the Leave Point's)
+                m.facing = False
+                if not m.ccw and tol < e <= _LEAVE_WINDOW_RAD:
+                    m.turn_chosen = True
+                    m.anchor_x, m.anchor_y = x, y
+                    self._decide(x, y, t_s, self._peers, "facing the centre at the start: leaving")
+                    return self._command(x, y, th, t_s, True)
+            if not m.turn_chosen and t_s - m.t_start >= _TURN_DECISION_S:
+                transitioned = self._choose_turn(x, y, th, peers) or transitioned
             if m.ccw:   # turning left, e falls
                 hit = -_LEAVE_WINDOW_RAD <= e <= tol
                 arm = e > tol or e < -_LEAVE_WINDOW_RAD
@@ -180,6 +192,8 @@ class FastLaw(FastPredictions, CoordinationLaw):
         super()._begin_loiter(x, y, th, lp)
         self.m.ccw = False
         self.m.turn_chosen = False
+        e = wrap_pi(math.atan2(-y, -x) - th)
+        self.m.facing = self.p.coordination.leave_tolerance_rad < e <= _LEAVE_WINDOW_RAD
 
     def _choose_turn(self, x: float, y: float, th: float, peers: Sequence[PeerState]) -> bool:
         """Rule 2: switch to the left loiter circle when it is shorter and clear. True if switched."""
