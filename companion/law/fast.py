@@ -130,7 +130,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
                 # for the next pass; we leave from here, as from a Leave Point, the corridor
                 # starting where we are (the decision and its rules are the Leave Point's)
                 m.facing = False
-                if not m.ccw and tol < e <= _LEAVE_WINDOW_RAD:
+                if tol < e <= _LEAVE_WINDOW_RAD:
                     m.turn_chosen = True
                     m.anchor_x, m.anchor_y = x, y
                     self._decide(x, y, t_s, self._peers, "facing the centre at the start: leaving")

@@ -23,7 +23,8 @@ class FastPredictions:
         arc (a disc of radius l_a about its FCP), then on the circle (gone): pieces
         ``(t0_s, t1_s, x0, y0, vx, vy, radius_m, reach_m)``, ``reach_m`` being how far a loop it may
         begin there can take it (2 R_l before its Decision Point: :meth:`_shapes` places that loop on
-        its right; 0 once ``committed`` to its final approach: that never loops). ``turning``: already in its final arc here."""
+        its right; 0 once ``committed`` to its final approach: that never loops). ``turning``:
+        already in its final arc here."""
         p = self.p
         v = max(v, p.airframe.v_min_mps)
         arc_s = p.l_a_m / v
@@ -60,9 +61,10 @@ class FastPredictions:
         mine = self._track(ax, ay, self._own_v, False, False)
         theirs = self._track(j.x_m, j.y_m, j.v_mps, fa, fa and d_j <= p.d_fcp_m + 1.0)
         base = p.safety_distance_m + self._hyst_m
+        their_shapes = [self._shapes(bvx, bvy, br, be) for (_, _, _, _, bvx, bvy, br, be) in theirs]
         for (a0, a1, ax0, ay0, avx, avy, ar, ae) in mine:
             sa = self._shapes(avx, avy, ar, ae)
-            for (b0, b1, bx0, by0, bvx, bvy, br, be) in theirs:
+            for (b0, b1, bx0, by0, bvx, bvy, br, be), sb in zip(theirs, their_shapes):
                 t0, t1 = max(a0, b0), min(a1, b1)
                 if t1 < t0:
                     continue
@@ -72,7 +74,7 @@ class FastPredictions:
                 dvx, dvy = avx - bvx, avy - bvy
                 span = t1 - t0
                 for (oax, oay, ra) in sa:
-                    for (obx, oby, rb) in self._shapes(bvx, bvy, br, be):
+                    for (obx, oby, rb) in sb:
                         # each shape moves with its UAV at a fixed offset on the piece
                         if self._apart(rx + oax - obx, ry + oay - oby, dvx, dvy, span) - ra - rb < base:
                             return False
