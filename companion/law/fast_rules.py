@@ -86,13 +86,10 @@ class FastPredictions:
         (``reach_m`` > 0), the right loop it would fly: a disc of radius R_l centred R_l to the
         right of its course."""
         out = [(0.0, 0.0, radius_m)]
-        if reach_m > 0.0:
+        if reach_m > 0.0:      # (only straight pieces may loop: their speed is at least v_min)
             v = math.hypot(vx, vy)
-            if v <= 0.0:
-                out.append((0.0, 0.0, radius_m + reach_m))
-            else:
-                r_l = self.p.r_l_m
-                out.append((vy / v * r_l, -vx / v * r_l, r_l))
+            r_l = self.p.r_l_m
+            out.append((vy / v * r_l, -vx / v * r_l, r_l))
         return out
 
     @staticmethod
