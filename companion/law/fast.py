@@ -74,6 +74,7 @@ class FastMemory(Memory):
     facing: bool = False           # started facing the centre, just past the Leave Point (rule 2)
     t_start: float = NAN
     following: tuple[int, ...] = ()
+    exit_left: bool = False        # turning out of a corridor loop on the left circle (rule 7)
 
 
 class FastLaw(FastPredictions, CoordinationLaw):
@@ -153,6 +154,16 @@ class FastLaw(FastPredictions, CoordinationLaw):
             return self._out(self._v_arc, self._loiter_dir(x, y, th, self._own_v), transitioned)
 
         if mode is Mode.COLLISION_AVOIDANCE:
+            if m.exit_left:       # rule 7: on the left circle out of the loop, to its Leave Point
+                e = wrap_pi(math.atan2(-y, -x) - th)
+                if -_LEAVE_WINDOW_RAD <= e <= self.p.coordination.leave_tolerance_rad:
+                    m.exit_left = False
+                    m.turned = 0.0
+                    self._decide(x, y, t_s, self._peers, "left circle's leave point reached", at_loop_end=True)
+                    return self._command(x, y, th, t_s, True)
+                return self._command(x, y, th, t_s, transitioned)
+            if m.ca_cause == "corridor" and not m.ccw and self._exit_left(x, y, th):
+                return self._command(x, y, th, t_s, True)
             m.turned += dth
             if m.turned >= TWO_PI - self.p.coordination.loop_tolerance_rad:
                 m.ca_loops += 1
@@ -214,8 +225,22 @@ class FastLaw(FastPredictions, CoordinationLaw):
             return False
         arc_l = wrap_2pi(math.atan2(-lp_l[1], -lp_l[0]) - th)
         cost_l = r_l * arc_l + math.hypot(*lp_l)
-        if not cost_l + _TURN_SAVING_M < cost_r:
+        if not cost_l + _TURN_SAVING_M < cost_r or not self._left_clear(cl, x, y, peers):
             return False
+        m.ccw = True
+        m.loiter_cx, m.loiter_cy = cl
+        m.anchor_x, m.anchor_y = lp_l
+        e = wrap_pi(math.atan2(-y, -x) - th)
+        tol = self.p.coordination.leave_tolerance_rad
+        m.leave_armed = not (-_LEAVE_WINDOW_RAD <= e < -tol)
+        m.reason = "initial loiter: left turn (shorter)"
+        return True
+
+    def _left_clear(self, cl: tuple[float, float], x: float, y: float, peers: Sequence[PeerState]) -> bool:
+        """A left circle about ``cl`` through our pose keeps ``2 R_l + s`` (centre to centre) from both
+        loiter circles through every visible peer's pose, and ``3 R_l + s`` from the path of every
+        peer flying in (rules 2 and 7)."""
+        r_l = self.p.r_l_m
         clear2 = self._circle_clear_m ** 2
         for j in visible(x, y, peers, self.p.detection_range_m, self.uav_id):
             if j.mode is Mode.ON_CIRCLE:
@@ -231,13 +256,41 @@ class FastLaw(FastPredictions, CoordinationLaw):
                 seg = corridor_segment(j.x_m, j.y_m, self.p.d_fcp_m)
                 if dist_point_segment(cl[0], cl[1], *seg) < 3.0 * r_l + self.p.safety_distance_m + self._hyst_m:
                     return False
+        return True
+
+    # ------------------------------------------------------------------ rule 7: out of a loop by the left
+
+    def _exit_left(self, x: float, y: float, th: float) -> bool:
+        """Rule 7: in a loop for a blocked corridor, once the corridor from the Leave Point of the left
+        circle through our pose is free, that circle is shorter than the rest of the loop and it is
+        clear (rule 2's tests), turn out of the loop onto it and decide again at its Leave Point.
+        True if switched."""
+        m = self.m
+        r_l = self.p.r_l_m
+        e = wrap_pi(math.atan2(-y, -x) - th)
+        if not (self.p.coordination.leave_tolerance_rad < e < math.pi - _LEAVE_WINDOW_RAD):
+            return False           # the centre must be on our left, the left turn the shorter
+        cl = left_loiter_centre(x, y, th, r_l)
+        if math.hypot(*cl) < self._clear_centre_m + self.p.coordination.dp_tolerance_m:
+            return False
+        lp_l = left_leave_point(cl[0], cl[1], r_l)
+        if lp_l is None:
+            return False
+        arc_l = wrap_2pi(math.atan2(-lp_l[1], -lp_l[0]) - th)
+        cost_l = r_l * arc_l + math.hypot(*lp_l)
+        cost_r = r_l * max(0.0, TWO_PI - m.turned) + math.hypot(m.anchor_x, m.anchor_y)
+        if not cost_l + _TURN_SAVING_M < cost_r or not self._left_clear(cl, x, y, self._peers):
+            return False
+        keep = m.following
+        if self.yielding_to(lp_l[0], lp_l[1], self._peers, self._hyst_m):
+            m.following = keep
+            return False
         m.ccw = True
+        m.exit_left = True
         m.loiter_cx, m.loiter_cy = cl
         m.anchor_x, m.anchor_y = lp_l
-        e = wrap_pi(math.atan2(-y, -x) - th)
-        tol = self.p.coordination.leave_tolerance_rad
-        m.leave_armed = not (-_LEAVE_WINDOW_RAD <= e < -tol)
-        m.reason = "initial loiter: left turn (shorter)"
+        m.line_phi = NAN          # a new radial line, through the Leave Point
+        m.reason = "corridor free from the left circle: turning out of the loop"
         return True
 
     # ------------------------------------------------------------------ decisions
