@@ -31,7 +31,8 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from .geometry import TWO_PI, corridor_segment, dist_point_segment, leave_point, wrap_2pi, wrap_pi
+from .geometry import (TWO_PI, corridor_segment, dist_point_segment, leave_point, right_loiter_centre,
+                       wrap_2pi, wrap_pi)
 from .fast_rules import FastPredictions
 from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
 from .state import NAN, Memory, visible
@@ -74,7 +75,8 @@ class FastMemory(Memory):
     facing: bool = False           # started facing the centre, just past the Leave Point (rule 2)
     t_start: float = NAN
     following: tuple[int, ...] = ()
-    exit_left: bool = False        # turning out of a corridor loop on the left circle (rule 7)
+    exit_turn: bool = False        # turning out of a corridor loop on the other circle (rule 7)
+    t_turned_out: float = -math.inf  # when rule 7 last reached its Leave Point (once a loop: no chatter)
 
 
 class FastLaw(FastPredictions, CoordinationLaw):
@@ -98,6 +100,8 @@ class FastLaw(FastPredictions, CoordinationLaw):
         pad = (0.25 * params.l_a_m + s) / r_o
         self._predict_rad = params.clearance_rad + 2.0 * pad
         self._pad_rad = pad
+        self._margin_m = 0.0
+        self._loop_s = TWO_PI * params.r_l_m / self._v_arc
 
     # ------------------------------------------------------------------ main entry
 
@@ -154,15 +158,17 @@ class FastLaw(FastPredictions, CoordinationLaw):
             return self._out(self._v_arc, self._loiter_dir(x, y, th, self._own_v), transitioned)
 
         if mode is Mode.COLLISION_AVOIDANCE:
-            if m.exit_left:       # rule 7: on the left circle out of the loop, to its Leave Point
+            if m.exit_turn:       # rule 7: on the other circle out of the loop, to its Leave Point
                 e = wrap_pi(math.atan2(-y, -x) - th)
-                if -_LEAVE_WINDOW_RAD <= e <= self.p.coordination.leave_tolerance_rad:
-                    m.exit_left = False
+                tol = self.p.coordination.leave_tolerance_rad
+                if (-_LEAVE_WINDOW_RAD <= e <= tol) if m.ccw else (-tol <= e <= _LEAVE_WINDOW_RAD):
+                    m.exit_turn = False
                     m.turned = 0.0
+                    m.t_turned_out = t_s
                     self._decide(x, y, t_s, self._peers, "left circle's leave point reached", at_loop_end=True)
                     return self._command(x, y, th, t_s, True)
                 return self._command(x, y, th, t_s, transitioned)
-            if m.ca_cause == "corridor" and not m.ccw and self._exit_left(x, y, th):
+            if m.ca_cause == "corridor" and t_s - m.t_turned_out >= self._loop_s and self._exit_turn(x, y, th):
                 return self._command(x, y, th, t_s, True)
             m.turned += dth
             if m.turned >= TWO_PI - self.p.coordination.loop_tolerance_rad:
@@ -225,7 +231,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
             return False
         arc_l = wrap_2pi(math.atan2(-lp_l[1], -lp_l[0]) - th)
         cost_l = r_l * arc_l + math.hypot(*lp_l)
-        if not cost_l + _TURN_SAVING_M < cost_r or not self._left_clear(cl, x, y, peers):
+        if not cost_l + _TURN_SAVING_M < cost_r or not self._other_circle_clear(cl, x, y, peers):
             return False
         m.ccw = True
         m.loiter_cx, m.loiter_cy = cl
@@ -236,8 +242,8 @@ class FastLaw(FastPredictions, CoordinationLaw):
         m.reason = "initial loiter: left turn (shorter)"
         return True
 
-    def _left_clear(self, cl: tuple[float, float], x: float, y: float, peers: Sequence[PeerState]) -> bool:
-        """A left circle about ``cl`` through our pose keeps ``2 R_l + s`` (centre to centre) from both
+    def _other_circle_clear(self, cl: tuple[float, float], x: float, y: float, peers: Sequence[PeerState]) -> bool:
+        """A loiter circle about ``cl`` through our pose keeps ``2 R_l + s`` (centre to centre) from both
         loiter circles through every visible peer's pose, and ``3 R_l + s`` from the path of every
         peer flying in (rules 2 and 7)."""
         r_l = self.p.r_l_m
@@ -252,45 +258,48 @@ class FastLaw(FastPredictions, CoordinationLaw):
                 if (cx - cl[0]) ** 2 + (cy - cl[1]) ** 2 < clear2:
                     return False
             if j.mode is Mode.CRUISE or j.mode is Mode.FINAL_APPROACH:
-                # a peer flying in: our left circle keeps off its path by s plus its loops' reach
+                # a peer flying in: our circle keeps off its path by s plus its loops' reach
                 seg = corridor_segment(j.x_m, j.y_m, self.p.d_fcp_m)
                 if dist_point_segment(cl[0], cl[1], *seg) < 3.0 * r_l + self.p.safety_distance_m + self._hyst_m:
                     return False
         return True
 
-    # ------------------------------------------------------------------ rule 7: out of a loop by the left
+    # ------------------------------------------------------------------ rule 7: out of a loop
 
-    def _exit_left(self, x: float, y: float, th: float) -> bool:
-        """Rule 7: in a loop for a blocked corridor, once the corridor from the Leave Point of the left
-        circle through our pose is free, that circle is shorter than the rest of the loop and it is
-        clear (rule 2's tests), turn out of the loop onto it and decide again at its Leave Point.
-        True if switched."""
+    def _exit_turn(self, x: float, y: float, th: float) -> bool:
+        """Rule 7: in a loop for a blocked corridor, once the corridor from the Leave Point of the
+        other circle through our pose (the left one out of a right loop, the right one out of a left
+        loop) is free, that circle is shorter than the rest of the loop and it is clear (rule 2's
+        tests), turn out of the loop onto it and decide again at its Leave Point. True if switched."""
         m = self.m
         r_l = self.p.r_l_m
-        e = wrap_pi(math.atan2(-y, -x) - th)
-        if not (self.p.coordination.leave_tolerance_rad < e < math.pi - _LEAVE_WINDOW_RAD):
-            return False           # the centre must be on our left, the left turn the shorter
-        cl = left_loiter_centre(x, y, th, r_l)
-        if math.hypot(*cl) < self._clear_centre_m + self.p.coordination.dp_tolerance_m:
+        e = wrap_pi(math.atan2(-y, -x) - th)   # > 0: the centre on our left
+        if not (self.p.coordination.leave_tolerance_rad < (-e if m.ccw else e) < math.pi - _LEAVE_WINDOW_RAD):
+            return False           # the centre must be on the side we would turn to
+        if m.ccw:
+            c = right_loiter_centre(x, y, th, r_l)
+            lp = leave_point(c[0], c[1], r_l)
+        else:
+            c = left_loiter_centre(x, y, th, r_l)
+            lp = left_leave_point(c[0], c[1], r_l)
+        if lp is None or math.hypot(*c) < self._clear_centre_m + self.p.coordination.dp_tolerance_m:
             return False
-        lp_l = left_leave_point(cl[0], cl[1], r_l)
-        if lp_l is None:
-            return False
-        arc_l = wrap_2pi(math.atan2(-lp_l[1], -lp_l[0]) - th)
-        cost_l = r_l * arc_l + math.hypot(*lp_l)
-        cost_r = r_l * max(0.0, TWO_PI - m.turned) + math.hypot(m.anchor_x, m.anchor_y)
-        if not cost_l + _TURN_SAVING_M < cost_r or not self._left_clear(cl, x, y, self._peers):
+        to_lp = math.atan2(-lp[1], -lp[0])
+        arc = wrap_2pi(th - to_lp) if m.ccw else wrap_2pi(to_lp - th)
+        cost_new = r_l * arc + math.hypot(*lp)
+        cost_loop = r_l * max(0.0, TWO_PI - m.turned) + math.hypot(m.anchor_x, m.anchor_y)
+        if not cost_new + _TURN_SAVING_M < cost_loop or not self._other_circle_clear(c, x, y, self._peers):
             return False
         keep = m.following
-        if self.yielding_to(lp_l[0], lp_l[1], self._peers, self._hyst_m):
+        if self.yielding_to(lp[0], lp[1], self._peers, self._hyst_m):
             m.following = keep
             return False
-        m.ccw = True
-        m.exit_left = True
-        m.loiter_cx, m.loiter_cy = cl
-        m.anchor_x, m.anchor_y = lp_l
+        m.ccw = not m.ccw
+        m.exit_turn = True
+        m.loiter_cx, m.loiter_cy = c
+        m.anchor_x, m.anchor_y = lp
         m.line_phi = NAN          # a new radial line, through the Leave Point
-        m.reason = "corridor free from the left circle: turning out of the loop"
+        m.reason = "corridor free from the other circle: turning out of the loop"
         return True
 
     # ------------------------------------------------------------------ decisions
@@ -304,6 +313,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
     def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
         """The paper's yielding rule (its exemptions: :meth:`_exempt`); the peers followed are kept."""
         self._follow: list[int] = []
+        self._margin_m = margin_m      # a UAV already yielding: the exemptions too want the hysteresis more
         out = super().yielding_to(ax, ay, seen, margin_m)
         self.m.following = tuple(self._follow) if not out else ()
         return out
@@ -336,7 +346,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
             return False
         # two right loops begun at anchors this far apart: their centres, R_l to the right of headings
         # ``spread`` apart, are at most 2 R_l sin(spread / 2) nearer than the anchors
-        need = self._follow_gap_m + 2.0 * self.p.r_l_m * math.sin(0.5 * spread)
+        need = self._follow_gap_m + 2.0 * self.p.r_l_m * math.sin(0.5 * spread) + self._margin_m
         return d_me - d_j >= need and math.hypot(j.x_m - ax, j.y_m - ay) >= need
 
     # ------------------------------------------------------------------ commands

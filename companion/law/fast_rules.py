@@ -58,10 +58,18 @@ class FastPredictions:
         if math.hypot(ax, ay) <= p.d_fcp_m or d_j <= 0.0:
             return False
         fa = j.mode is Mode.FINAL_APPROACH
-        mine = self._track(ax, ay, self._own_v, False, False)
         theirs = self._track(j.x_m, j.y_m, j.v_mps, fa, fa and d_j <= p.d_fcp_m + 1.0)
-        base = p.safety_distance_m + self._hyst_m
         their_shapes = [self._shapes(bvx, bvy, br, be) for (_, _, _, _, bvx, bvy, br, be) in theirs]
+        if not self._apart_tracks(self._track(ax, ay, self._own_v, False, False), theirs, their_shapes):
+            return False
+        # deciding to leave a loop: the cruise it leaves into may be as fast as v_max
+        return self.m.mode is Mode.CRUISE or self._own_v >= self._v_max or \
+            self._apart_tracks(self._track(ax, ay, self._v_max, False, False), theirs, their_shapes)
+
+    def _apart_tracks(self, mine: list[tuple], theirs: list[tuple], their_shapes: list[list]) -> bool:
+        """Do our track and j's (:meth:`_track`), and the loops either may begin, stay apart by s and
+        the hysteresis?"""
+        base = self.p.safety_distance_m + self._hyst_m + self._margin_m
         for (a0, a1, ax0, ay0, avx, avy, ar, ae) in mine:
             sa = self._shapes(avx, avy, ar, ae)
             for (b0, b1, bx0, by0, bvx, bvy, br, be), sb in zip(theirs, their_shapes):
@@ -130,7 +138,7 @@ class FastPredictions:
         r_l = p.r_l_m
         dp = (ax * p.d_dp_m / d, ay * p.d_dp_m / d)
         fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
-        base = r_l + p.safety_distance_m + self._hyst_m
+        base = r_l + p.safety_distance_m + self._hyst_m + self._margin_m
         # a loop we begin before our DP is a right loop: its circle's centre R_l to the right of our path
         rx, ry = -ay / d * r_l, ax / d * r_l
         for cx, cy in self._loiter_centres(j):
