@@ -241,3 +241,76 @@ def test_a_uav_facing_the_centre_just_past_its_leave_point_leaves_at_once():
     res, _ = _fly(pair, "fast")
     first = [t for t in res.transitions if t.uav_id == 1 and t.mode != "INITIAL_LOITER"][0]
     assert first.mode == "COLLISION_AVOIDANCE" and "facing the centre" in first.reason
+
+
+def test_a_uav_looping_for_a_blocked_corridor_turns_out_of_the_loop_once_it_is_free():
+    """Rule 7: UAV 1 cruises in and is blocked by UAV 2 leaving its loiter across the corridor. The
+    paper's law loops a whole circle; fast turns out of the loop on the left circle through its pose
+    as soon as the corridor from that circle's Leave Point is free, and leaves from there."""
+    starts = [UavStart(1, 3000.0, 0.0, math.pi), UavStart(2, 2600.0, -250.0, 3.0 * math.pi / 2.0)]
+    loop_s = 2.0 * math.pi * _params("fast").r_l_m / 10.0
+    fast, r_fast = _fly(starts, "fast")
+    one = [t for t in fast.transitions if t.uav_id == 1 and t.t_s > 0.05]
+    assert one[0].mode == "COLLISION_AVOIDANCE" and "blocked" in one[0].reason
+    assert "turning out of the loop" in one[1].reason
+    assert one[2].mode == "CRUISE" and "leave point" in one[2].reason
+    assert one[2].t_s - one[0].t_s < 0.5 * loop_s
+    paper, r_paper = _fly(starts, "paper")
+    ca = [t for t in paper.transitions if t.uav_id == 1 and t.t_s > 0.05]
+    assert ca[0].mode == "COLLISION_AVOIDANCE" and ca[1].t_s - ca[0].t_s > 0.95 * loop_s
+    assert r_fast < r_paper - 0.3
+
+
+def _looping(law, turned_rad):
+    """``law`` in a right loop for a blocked corridor, begun at (3000, 0) heading in, ``turned_rad``
+    round it; returns its pose."""
+    from companion.law.geometry import right_loiter_centre
+    r_l = law.p.r_l_m
+    m = law.m
+    m.started, m.mode, m.ca_cause, m.turned = True, Mode.COLLISION_AVOIDANCE, "corridor", turned_rad
+    m.anchor_x, m.anchor_y, m.line_phi = 3000.0, 0.0, 0.0
+    m.loiter_cx, m.loiter_cy = right_loiter_centre(3000.0, 0.0, math.pi, r_l)
+    # clockwise round (cx, cy) from the anchor
+    a0 = math.atan2(0.0 - m.loiter_cy, 3000.0 - m.loiter_cx) - turned_rad
+    return m.loiter_cx + r_l * math.cos(a0), m.loiter_cy + r_l * math.sin(a0), math.pi - turned_rad
+
+
+def test_rule_7_turns_out_only_onto_a_clear_shorter_circle_with_a_free_corridor():
+    from companion.law.types import PeerState
+    p = _params("fast")
+    r_l = p.r_l_m
+    law = CoordinationLaw(1, p)
+    x, y, th = _looping(law, 1.0)
+    law._peers = ()
+    assert law._exit_turn(x, y, th)
+    m = law.m
+    assert m.ccw and m.exit_turn and math.isnan(m.line_phi)
+    cl = left_loiter_centre(x, y, th, r_l)
+    assert (m.loiter_cx, m.loiter_cy) == pytest.approx(cl)
+    assert (m.anchor_x, m.anchor_y) == pytest.approx(left_leave_point(*cl, r_l))
+    # too early (still heading in) or too late (the loop's rest is the shorter way): no
+    for turned in (0.5 * p.coordination.leave_tolerance_rad, math.pi - 0.3):
+        law = CoordinationLaw(1, p)
+        x, y, th = _looping(law, turned)
+        law._peers = ()
+        assert not law._exit_turn(x, y, th)
+    # a peer loitering beside the left circle: refused within 2 R_l + s + hysteresis, centre to centre
+    gap = law._circle_clear_m
+    for d, ok in ((gap + 5.0, True), (gap - 5.0, False)):
+        law = CoordinationLaw(1, p)
+        x, y, th = _looping(law, 1.0)
+        cl = left_loiter_centre(x, y, th, r_l)
+        u = (cl[0] - law.m.loiter_cx, cl[1] - law.m.loiter_cy)   # away from our right circle
+        n = math.hypot(*u)
+        jcx, jcy = cl[0] + d * u[0] / n, cl[1] + d * u[1] / n     # its circle: the left one through its pose
+        law._peers = (PeerState(2, jcx, jcy - r_l, 0.0, Mode.INITIAL_LOITER, jcx + r_l, jcy, float("nan"), 10.0),)
+        assert law._exit_turn(x, y, th) is ok, d
+    # a peer looping across the corridor from the new Leave Point: stays in the loop
+    law = CoordinationLaw(1, p)
+    x, y, th = _looping(law, 1.0)
+    lp = left_leave_point(*left_loiter_centre(x, y, th, r_l), r_l)
+    bx, by = 0.7 * lp[0], 0.7 * lp[1] + 3.0 * r_l
+    law._peers = (PeerState(2, bx, by, 0.0, Mode.INITIAL_LOITER, bx, by + r_l, float("nan"), 10.0),)
+    assert law.yielding_to(lp[0], lp[1], law._peers) == [2]
+    law.m.following = ()
+    assert not law._exit_turn(x, y, th) and not law.m.ccw

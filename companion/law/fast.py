@@ -1,5 +1,5 @@
 """The ``fast`` coordination strategy (issue 12): the paper's law, with its geometry and its safety
-gates kept, made faster by six rules. Pure like :mod:`companion.law` (no I/O, no clock).
+gates kept, made faster by seven rules. Pure like :mod:`companion.law` (no I/O, no clock).
 
 ``CoordinationLaw(uav_id, params)`` returns a :class:`FastLaw` when ``coordination.strategy`` is
 ``fast``. The rules (README "The `fast` strategy" gives each and why it is safe):
@@ -24,6 +24,10 @@ gates kept, made faster by six rules. Pure like :mod:`companion.law` (no I/O, no
    stay apart by ``s``, and so do the right loops either may still begin, until one is on the circle.
 6. **Clear of a looping peer's circle.** A looping peer does not block when our whole path, and the
    right loop we may begin on it before our Decision Point, stay clear of its loiter circle by ``s``.
+7. **Out of a loop by the other circle.** Looping for a blocked corridor, a UAV turns onto the other
+   loiter circle through its pose once the corridor from that circle's Leave Point is free, the way
+   is shorter and the circle passes rule 2's tests; it decides again at that Leave Point. At most
+   once a loop.
 """
 from __future__ import annotations
 
@@ -101,6 +105,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
         self._predict_rad = params.clearance_rad + 2.0 * pad
         self._pad_rad = pad
         self._margin_m = 0.0
+        self._ahead: tuple[float, float, float] | None = None
         self._loop_s = TWO_PI * params.r_l_m / self._v_arc
 
     # ------------------------------------------------------------------ main entry
@@ -165,7 +170,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
                     m.exit_turn = False
                     m.turned = 0.0
                     m.t_turned_out = t_s
-                    self._decide(x, y, t_s, self._peers, "left circle's leave point reached", at_loop_end=True)
+                    self._decide(x, y, t_s, self._peers, "the other circle's leave point reached", at_loop_end=True)
                     return self._command(x, y, th, t_s, True)
                 return self._command(x, y, th, t_s, transitioned)
             if m.ca_cause == "corridor" and t_s - m.t_turned_out >= self._loop_s and self._exit_turn(x, y, th):
@@ -291,7 +296,10 @@ class FastLaw(FastPredictions, CoordinationLaw):
         if not cost_new + _TURN_SAVING_M < cost_loop or not self._other_circle_clear(c, x, y, self._peers):
             return False
         keep = m.following
-        if self.yielding_to(lp[0], lp[1], self._peers, self._hyst_m):
+        self._ahead = (c[0], c[1], r_l * arc / self._v_arc)      # rule 5 from the Leave Point, once there
+        blocked = self.yielding_to(lp[0], lp[1], self._peers, self._hyst_m)
+        self._ahead = None
+        if blocked:
             m.following = keep
             return False
         m.ccw = not m.ccw

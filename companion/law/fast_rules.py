@@ -60,11 +60,21 @@ class FastPredictions:
         fa = j.mode is Mode.FINAL_APPROACH
         theirs = self._track(j.x_m, j.y_m, j.v_mps, fa, fa and d_j <= p.d_fcp_m + 1.0)
         their_shapes = [self._shapes(bvx, bvy, br, be) for (_, _, _, _, bvx, bvy, br, be) in theirs]
-        if not self._apart_tracks(self._track(ax, ay, self._own_v, False, False), theirs, their_shapes):
+        if not self._apart_tracks(self._mine(ax, ay, self._own_v), theirs, their_shapes):
             return False
         # deciding to leave a loop: the cruise it leaves into may be as fast as v_max
         return self.m.mode is Mode.CRUISE or self._own_v >= self._v_max or \
-            self._apart_tracks(self._track(ax, ay, self._v_max, False, False), theirs, their_shapes)
+            self._apart_tracks(self._mine(ax, ay, self._v_max), theirs, their_shapes)
+
+    def _mine(self, ax: float, ay: float, v: float) -> list[tuple]:
+        """Our track from ``(ax, ay)`` at ``v``; when rule 7 asks (``_ahead``: the circle we would fly
+        to that Leave Point, and the time to it), that circle first, then the track from then."""
+        track = self._track(ax, ay, v, False, False)
+        if self._ahead is None:
+            return track
+        cx, cy, t_lp = self._ahead
+        return [(0.0, t_lp, cx, cy, 0.0, 0.0, self.p.r_l_m, 0.0)] + \
+            [(a0 + t_lp, a1 + t_lp, x0, y0, vx, vy, r, e) for (a0, a1, x0, y0, vx, vy, r, e) in track]
 
     def _apart_tracks(self, mine: list[tuple], theirs: list[tuple], their_shapes: list[list]) -> bool:
         """Do our track and j's (:meth:`_track`), and the loops either may begin, stay apart by s and
