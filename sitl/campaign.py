@@ -45,6 +45,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from companion.law.fast import TURN_OUT_REASON as _TURN_OUT
 from companion.law.params import ConfigError, LawParams
 from .campaign_results import _formatted, _print, plot, report, summarize_rows, write_csv  # noqa: F401
 from .campaign_spec import (COLUMNS, PARAM_DEFAULTS, RUN_DEFAULTS, Spec, capacity, law_params, make_cases,
@@ -77,10 +78,12 @@ def run_case(case: dict) -> dict:
         last_join = max(joins.values(), default=0.0)
         deadlock = (not converged) and (res.t_end_s - last_join) >= case["stall_loops"] * loop_s
         t_all = last_join if converged else None
-        ca = sum(1 for tr in res.transitions if tr.mode == "COLLISION_AVOIDANCE")
+        # loops begun (a fast rule-7 turn out of a loop is a transition within one, not a new loop)
+        begun = [tr for tr in res.transitions if tr.mode == "COLLISION_AVOIDANCE" and _TURN_OUT not in tr.reason]
+        ca = len(begun)
         # what the UAV that joined last waited for: its loops, and why it began the first
         last_id = max(joins, key=joins.get) if joins else None
-        loops = [tr.reason for tr in res.transitions if tr.uav_id == last_id and tr.mode == "COLLISION_AVOIDANCE"]
+        loops = [tr.reason for tr in begun if tr.uav_id == last_id]
         last_wait = "" if not loops else ("clearance" if "clearance" in loops[0] else "corridor")
         alone = _alone_s(p, starts, dt, t_max) if case.get("alone") else None
         ok = converged and res.violation_steps == 0 and res.bound_violations == 0

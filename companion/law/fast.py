@@ -52,6 +52,8 @@ _TURN_DECISION_S = 1.0
 _FOLLOW_SPREAD_RAD = 0.6
 #: and, while it cruises, its course within this of inbound on its line (rad)
 _FOLLOW_HEADING_RAD = 0.3
+#: rule 7's reason as it turns out of a loop (a transition within the loop, not a new one)
+TURN_OUT_REASON = "corridor free from the other circle: turning out of the loop"
 
 
 def left_leave_point(cx_m: float, cy_m: float, r_l_m: float) -> tuple[float, float] | None:
@@ -307,7 +309,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
         m.loiter_cx, m.loiter_cy = c
         m.anchor_x, m.anchor_y = lp
         m.line_phi = NAN          # a new radial line, through the Leave Point
-        m.reason = "corridor free from the other circle: turning out of the loop"
+        m.reason = TURN_OUT_REASON
         return True
 
     # ------------------------------------------------------------------ decisions
