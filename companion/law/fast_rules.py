@@ -48,7 +48,8 @@ class FastPredictions:
         final approach), until one is on the circle. Then j does not block: the prediction is
         re-made every tick, and should a speed change or a loop break it, the paper's rule takes
         over while the two are still that far apart, so any loop then begun is clear of the other
-        by s."""
+        by s. Leaving a loop (not yet cruising), we are predicted at our loop speed and at v_max, the
+        cruise we leave into; a UAV already yielding adds the hysteresis (``_margin_m``)."""
         if j.mode is not Mode.CRUISE and j.mode is not Mode.FINAL_APPROACH:
             return False
         if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.v_mps)):
