@@ -297,12 +297,10 @@ class FastLaw(FastPredictions, CoordinationLaw):
         cost_loop = r_l * max(0.0, TWO_PI - m.turned) + math.hypot(m.anchor_x, m.anchor_y)
         if not cost_new + _TURN_SAVING_M < cost_loop or not self._other_circle_clear(c, x, y, self._peers):
             return False
-        keep = m.following
         self._ahead = (c[0], c[1], r_l * arc / self._v_arc)      # rule 5 from the Leave Point, once there
-        blocked = self.yielding_to(lp[0], lp[1], self._peers, self._hyst_m)
+        blocked, _ = self._blocking(lp[0], lp[1], self._peers, self._hyst_m)
         self._ahead = None
         if blocked:
-            m.following = keep
             return False
         m.ccw = not m.ccw
         m.exit_turn = True
@@ -322,11 +320,17 @@ class FastLaw(FastPredictions, CoordinationLaw):
 
     def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
         """The paper's yielding rule (its exemptions: :meth:`_exempt`); the peers followed are kept."""
+        out, self.m.following = self._blocking(ax, ay, seen, margin_m)
+        return out
+
+    def _blocking(self, ax: float, ay: float, seen: Sequence[PeerState],
+                  margin_m: float) -> tuple[list[int], tuple[int, ...]]:
+        """What the yielding rule says of a corridor from ``(ax, ay)``, the memory left alone: the
+        peers we must yield to, and the peers we would follow (rule 4; none when blocked)."""
         self._follow: list[int] = []
         self._margin_m = margin_m      # a UAV already yielding: the exemptions too want the hysteresis more
         out = super().yielding_to(ax, ay, seen, margin_m)
-        self.m.following = tuple(self._follow) if not out else ()
-        return out
+        return out, (tuple(self._follow) if not out else ())
 
     def _exempt(self, ax: float, ay: float, j: PeerState) -> bool:
         """Rules 4-6: a peer followed on the corridor, one predicted to pass clear, or one looping on a
