@@ -5,9 +5,14 @@ guidance decision with 10 and 50 peers in view.
 
     python tools/bench_sim.py            # targets: paper >= 2000x real time, one decision with 50 peers < 0.5 ms
     python tools/bench_sim.py --profile  # then where the paper scenario's time goes (cProfile, top functions)
+    python tools/bench_sim.py --instructions  # then the paper scenario's cost in instructions (valgrind)
 
 Times are the best of a few runs, wall clock and process CPU (on a shared machine the CPU time is
-the steadier figure; the load average printed first says how shared it was).
+the steadier figure; the load average printed first says how shared it was). The machine itself
+changes speed from day to day (the same commit ran the paper scenario at 2087x on 2026-12-14 and at
+1077x on 2026-12-18): ``--instructions`` counts what the code costs, whatever the machine's speed
+(valgrind's callgrind, the same count on every run), and the rate at which this machine executes
+it now.
 """
 from __future__ import annotations
 
@@ -70,6 +75,39 @@ def profile(scenario, top: int = 15) -> None:
     pstats.Stats(prof, stream=sys.stdout).strip_dirs().sort_stats("tottime").print_stats(top)
 
 
+_ROOT = str(Path(__file__).resolve().parents[1])
+_PAPER = ("import sys; sys.path.insert(0, %r); from companion.scenario import load_scenario; "
+          "from sitl.kinematic import simulate; sc = load_scenario()" % _ROOT)
+
+
+def _callgrind(code: str) -> int | None:
+    """Instructions a fresh Python executing ``code`` takes (valgrind's callgrind), None if it fails."""
+    import re
+    import subprocess
+    out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+                          sys.executable, "-c", code], capture_output=True, text=True)
+    m = re.search(r"Collected\s*:\s*(\d+)", out.stderr)
+    return int(m.group(1)) if out.returncode == 0 and m else None
+
+
+def instructions(simulated_s: float, cpu_s: float) -> None:
+    """The paper scenario's instructions (a run without recording, less the imports and the scenario's
+    loading), and the rate this machine ran them at in ``cpu_s``."""
+    import shutil
+    if shutil.which("valgrind") is None:
+        print("instructions: skipped, valgrind not found (Debian: apt install valgrind)")
+        return
+    base, run = _callgrind(_PAPER), _callgrind(_PAPER + "; simulate(sc, record=False)")
+    if base is None or run is None:
+        print("instructions: skipped, valgrind failed")
+        return
+    n = run - base
+    need = n / (simulated_s / 2000.0)
+    print(f"paper scenario without recording: {n / 1e9:.3f} G instructions (callgrind), "
+          f"{n / simulated_s / 1e6:.2f} M per simulated second; this machine ran them at {n / cpu_s / 1e9:.2f} G/s, "
+          f"2000x needs {need / 1e9:.2f} G/s")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if hasattr(os, "getloadavg"):
@@ -101,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"one decision, {n} peers in view: {c * 1e3:.4f} ms  [target < 0.5 ms]")
     if "--profile" in argv:
         profile(paper)
+    if "--instructions" in argv:
+        instructions(res.t_end_s, bare)
     return 0
 
 
