@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark (not a test): wall time of the paper scenario and of a 50-UAV scenario on the
 kinematic simulator, its real-time factor, the campaign's throughput per core, and the cost of one
-guidance decision with 10 and 50 peers in view.
+guidance decision with 10 and 50 peers in view: a cruising UAV's, and a ``fast`` UAV's in a loop for
+a blocked corridor, where rule 7 is tested every tick.
 
     python tools/bench_sim.py            # targets: paper >= 2000x real time, one decision with 50 peers < 0.5 ms
     python tools/bench_sim.py --profile  # then where the paper scenario's time goes (cProfile, top functions)
@@ -63,6 +64,46 @@ def decision_cost(n_peers: int, reps: int = 20000) -> float:
         law.m.mode = Mode.CRUISE
         law.update(own, peers, t)
     return (time.perf_counter() - t0) / reps
+
+
+def loop_decision_cost(n_peers: int, reps: int = 20000) -> tuple[float, bool]:
+    """Seconds per update() of a ``fast`` UAV in a loop for a blocked corridor, past rule 7's
+    once-a-loop lockout, with ``n_peers`` loitering peers in range: each tick runs rule 7's
+    geometry, its circle test over the peers and the corridor test from the other circle's Leave
+    Point (the memory is put back each tick so that it never turns out). Also whether rule 7 would
+    turn out there (so the whole test ran)."""
+    from dataclasses import replace
+    base = load_scenario().params
+    p = replace(base, coordination=replace(base.coordination, strategy="fast"))
+    law = CoordinationLaw(1, p)
+    own = OwnState(3000.0, 0.0, math.pi / 2, 10.0)      # flying north: the centre on its left
+    law.update(own, [], 0.0)
+    m = law.m
+    peers = []
+    for k in range(n_peers):
+        a = 2 * math.pi * k / n_peers
+        x, y = 3000.0 + 700.0 * math.cos(a), 700.0 * math.sin(a)
+        if abs(y) < 520 and x < 3000:      # off the corridor from the other circle's Leave Point
+            y = math.copysign(520.0, y if y else 1.0)
+        peers.append(PeerState(k + 2, x, y, 0.0, Mode.COLLISION_AVOIDANCE, x, y, float("nan")))
+
+    def into_loop():
+        m.mode, m.ca_cause, m.ccw, m.exit_turn = Mode.COLLISION_AVOIDANCE, "corridor", False, False
+        m.turned, m.t_turned_out = 0.0, -1e9
+        m.anchor_x, m.anchor_y = 3000.0, 0.0
+        m.loiter_cx, m.loiter_cy = 3000.0 + p.r_l_m, 0.0
+        m.last_theta = own.theta_rad
+
+    into_loop()
+    law.update(own, peers, 1.0)
+    turns_out = m.exit_turn
+    t = 1.0
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        t += 0.05
+        into_loop()
+        law.update(own, peers, t)
+    return (time.perf_counter() - t0) / reps, turns_out
 
 
 def profile(scenario, top: int = 15) -> None:
@@ -137,6 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     for n in (10, 50):
         c = statistics.median(decision_cost(n) for _ in range(3))
         print(f"one decision, {n} peers in view: {c * 1e3:.4f} ms  [target < 0.5 ms]")
+    for n in (10, 50):
+        runs = [loop_decision_cost(n) for _ in range(3)]
+        c = statistics.median(r[0] for r in runs)
+        print(f"one decision of fast in a corridor loop (rule 7 tested every tick), {n} peers in view: "
+              f"{c * 1e3:.4f} ms{'' if runs[0][1] else ' (rule 7 refused early: not the whole test)'}  [target < 0.5 ms]")
     if "--profile" in argv:
         profile(paper)
     if "--instructions" in argv:
