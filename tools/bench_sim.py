@@ -42,6 +42,19 @@ def best_of(fn, n=3, clock=time.perf_counter):
     return min(out), r
 
 
+def _peer_ring(n_peers: int, off_m: float) -> list[PeerState]:
+    """``n_peers`` loitering peers on a 700 m ring about (3000, 0), all within the paper's detection
+    range of its centre; those on the centre's side kept ``off_m`` from the x axis (our corridor)."""
+    peers = []
+    for k in range(n_peers):
+        a = 2 * math.pi * k / n_peers
+        x, y = 3000.0 + 700.0 * math.cos(a), 700.0 * math.sin(a)
+        if abs(y) < off_m and x < 3000:
+            y = math.copysign(off_m, y if y else 1.0)
+        peers.append(PeerState(k + 2, x, y, 0.0, Mode.COLLISION_AVOIDANCE, x, y, float("nan")))
+    return peers
+
+
 def decision_cost(n_peers: int, reps: int = 20000) -> float:
     """Seconds per update() of a cruising UAV with n_peers loitering peers all within range,
     none blocking (so every peer's corridor test runs in full)."""
@@ -49,13 +62,7 @@ def decision_cost(n_peers: int, reps: int = 20000) -> float:
     law = CoordinationLaw(1, p)
     law.update(OwnState(3000.0, 0.0, math.pi, 10.0), [], 0.0)
     law.m.mode, law.m.line_phi = Mode.CRUISE, 0.0
-    peers = []
-    for k in range(n_peers):
-        a = 2 * math.pi * k / n_peers
-        x, y = 3000.0 + 700.0 * math.cos(a), 700.0 * math.sin(a)
-        if abs(y) < 420 and x < 3000:      # keep them off our corridor: full test, no block
-            y = math.copysign(420.0, y if y else 1.0)
-        peers.append(PeerState(k + 2, x, y, 0.0, Mode.COLLISION_AVOIDANCE, x, y, float("nan")))
+    peers = _peer_ring(n_peers, 420.0)      # off our corridor: full test, no block
     own = OwnState(3000.0, 0.0, math.pi, 10.0)
     t = 0.0
     t0 = time.perf_counter()
@@ -79,13 +86,7 @@ def loop_decision_cost(n_peers: int, reps: int = 20000) -> tuple[float, bool]:
     own = OwnState(3000.0, 0.0, math.pi / 2, 10.0)      # flying north: the centre on its left
     law.update(own, [], 0.0)
     m = law.m
-    peers = []
-    for k in range(n_peers):
-        a = 2 * math.pi * k / n_peers
-        x, y = 3000.0 + 700.0 * math.cos(a), 700.0 * math.sin(a)
-        if abs(y) < 520 and x < 3000:      # off the corridor from the other circle's Leave Point
-            y = math.copysign(520.0, y if y else 1.0)
-        peers.append(PeerState(k + 2, x, y, 0.0, Mode.COLLISION_AVOIDANCE, x, y, float("nan")))
+    peers = _peer_ring(n_peers, 520.0)      # off the corridor from the other circle's Leave Point
 
     def into_loop():
         m.mode, m.ca_cause, m.ccw, m.exit_turn = Mode.COLLISION_AVOIDANCE, "corridor", False, False
