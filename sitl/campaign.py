@@ -223,6 +223,9 @@ def add_arguments(p) -> None:
     p.add_argument("--alone", action="store_true", default=None,
                    help="also fly each UAV of every swarm alone: columns ratio_alone (the slowest alone / the bound) "
                         "and wait_s (the swarm's time less that)")
+    p.add_argument("--fast-traffic-reach", dest="fast_traffic_reach",
+                   help="fast's rule 3 (speed for a free slot) reads the peers out to this many detection ranges, as "
+                        "far as the radio carries; every other rule only its detection range; default 1 (the paper's model)")
     p.add_argument("--settle-s", dest="settle_s", help="fly on this long after all are on the circle; default 60")
     p.add_argument("--n-frac-cap", dest="n_frac_cap", help="N at most this fraction of the capacity; default 0.6")
     p.add_argument("--dt-turn-rad", dest="dt_turn_rad", help="step as turn per step: dt = this / omega_max; default 0.02")
@@ -331,7 +334,8 @@ def run(args) -> int:
                    settings={"runs": spec.runs, "seed": spec.seed, "n_frac_cap": spec.n_frac_cap,
                              "dt_turn_rad": spec.dt_turn_rad, "t_max_s": spec.t_max_s, "settle_s": spec.settle_s,
                              "stall_loops": spec.stall_loops, "spacing": spec.spacing,
-                             "fast_arc_turn_fraction": spec.fast_arc_turn_fraction, "alone": spec.alone})
+                             "fast_arc_turn_fraction": spec.fast_arc_turn_fraction, "alone": spec.alone,
+                             "fast_traffic_reach": spec.fast_traffic_reach})
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if not args.no_plots:
         plot(out, rows, nmax)

@@ -39,6 +39,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "spacing": "slots",          # coordination.spacing of every swarm: slots | even (acts once all are on)
     "fast_arc_turn_fraction": 0.8,   # fast's loiters and final arc turn at this fraction of omega_max
     "alone": False,              # also fly each UAV of a swarm alone: the law's own time, without waiting
+    "fast_traffic_reach": 1.0,   # fast's rule 3 reads the peers out to this many detection ranges
 }
 INT_KEYS = {"n", "runs", "seed"}
 COLUMNS = ("case", "seed", "strategy", "n", "radius_m", "v_c_mps", "v_min_mps", "v_max_mps", "omega_max_radps",
@@ -75,6 +76,7 @@ class Spec:
     spacing: str = "slots"
     fast_arc_turn_fraction: float = 0.8
     alone: bool = False
+    fast_traffic_reach: float = 1.0
     source: dict = field(default_factory=dict)
 
     def sweeps(self) -> list[dict[str, Any]]:
@@ -179,6 +181,9 @@ def make_spec(data: Any, source: str = "spec") -> Spec:
     if not run["fast_arc_turn_fraction"] <= 1.0:
         raise ConfigError("fast_arc_turn_fraction", f"must be in (0, 1] (a fraction of omega_max), got "
                           f"{run['fast_arc_turn_fraction']:g}", "write 0.8 (the law's default) or 0.96 (ideal kinematics)")
+    if not (math.isfinite(run["fast_traffic_reach"]) and run["fast_traffic_reach"] >= 1.0):
+        raise ConfigError("fast_traffic_reach", f"must be >= 1 (detection ranges), got {run['fast_traffic_reach']:g}",
+                          "write 1 (the paper's model) or the radio's reach, e.g. 3")
     if not 0.0 < run["n_frac_cap"] <= 1.0:
         raise ConfigError("n_frac_cap", f"must be in (0, 1], got {run['n_frac_cap']:g}", "write e.g. 0.6")
     return Spec(params=params, **run, source=dict(raw) if isinstance(raw, dict) else {})
@@ -202,7 +207,8 @@ def law_params(case: dict) -> LawParams:
         {"clearance_c": case["clearance_c"], "safety_distance_m": case["safety_distance_m"],
          "strategy": case["strategy"] if isinstance(case.get("strategy"), str) else "paper",
          "spacing": case.get("spacing", "slots"),
-         "fast_arc_turn_fraction": case.get("fast_arc_turn_fraction", 0.8)})
+         "fast_arc_turn_fraction": case.get("fast_arc_turn_fraction", 0.8),
+         "fast_traffic_reach": case.get("fast_traffic_reach", 1.0)})
 
 
 def _draw(rng: random.Random, key: str, v: Any) -> Any:
@@ -251,7 +257,8 @@ def make_cases(spec: Spec) -> list[dict]:
             case["seed"] = rng.randrange(2 ** 31)
             case.update(dt_turn_rad=spec.dt_turn_rad, t_max_s=spec.t_max_s, settle_s=spec.settle_s,
                         stall_loops=spec.stall_loops, spacing=spec.spacing,
-                        fast_arc_turn_fraction=spec.fast_arc_turn_fraction, alone=spec.alone)
+                        fast_arc_turn_fraction=spec.fast_arc_turn_fraction, alone=spec.alone,
+                        fast_traffic_reach=spec.fast_traffic_reach)
             # each swarm once per strategy listed: the same parameters and starts, consecutive cases
             strategies = spec.params["strategy"]
             for st in (strategies if isinstance(strategies, list) else [strategies]):

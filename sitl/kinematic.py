@@ -117,7 +117,9 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     # peer's message of the step before -- for floor((D - R) / (2 v_max dt)) steps; measured again
     # only then. A pair that can be in range stays listed ``_NEAR_STEPS`` steps between measurements.
     # The lists keep the order of the UAVs, so what a law sees is what it would keep of all of them.
-    det_far = p.detection_range_m * (1.0 + 1e-6) + 1e-3
+    # (``fast``'s rule 3 reads peers out to ``fast_traffic_reach`` detection ranges)
+    reach = p.detection_range_m * (p.coordination.fast_traffic_reach if p.coordination.strategy == "fast" else 1.0)
+    det_far = reach * (1.0 + 1e-6) + 1e-3
     near = [True] * len(pairs)
     det_due: dict[int, list[int]] = {0: list(range(len(pairs)))}
     in_view: list[list[int]] = [[j for j in rng if j != i] for i in rng]   # as ``near``: all of them

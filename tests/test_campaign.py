@@ -93,6 +93,7 @@ def test_a_yaml_sweep_flies_every_combination(tmp_path):
     (["--scheduler", "localhost"], "--scheduler"),
     (["--time-limit-s", "-5"], "--time-limit-s"),
     (["--safety-distance-m", "2"], "--safety-distance-m"),     # below 2 r_uav: no valid law
+    (["--fast-traffic-reach", "0.5"], "--fast-traffic-reach"),  # rule 3 never sees less than the detection range
     (["--n", "12", "--radius-m", "300", "--clearance-c", "3", "--v-c-mps", "10", "--omega-max-radps", "0.1"], "--n"),   # more than the circle can take
 ])
 def test_bad_input_is_one_line_naming_the_flag_exit_2_nothing_flown(tmp_path, capsys, argv, flag):

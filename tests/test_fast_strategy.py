@@ -314,3 +314,45 @@ def test_rule_7_turns_out_only_onto_a_clear_shorter_circle_with_a_free_corridor(
     assert law.yielding_to(lp[0], lp[1], law._peers) == [2]
     law.m.following = ()
     assert not law._exit_turn(x, y, th) and not law.m.ccw
+
+
+def test_rule_3_reads_peers_beyond_the_detection_range_only_as_far_as_fast_traffic_reach():
+    """A UAV on the circle, out of detection range, will sit in our clearance arc if we fly on at
+    v_max: with ``fast_traffic_reach`` 3 rule 3 sees it and slows; at the default 1 (the paper's
+    limited detection) and at a reach short of it, rule 3 does not see it."""
+    from companion.law.types import PeerState
+
+    def cruise_speed(reach, beta):
+        p = _params("fast", fast_traffic_reach=reach)
+        law = CoordinationLaw(1, p)
+        own = OwnState(2000.0, 0.0, math.pi, p.airframe.v_max_mps)
+        law.update(own, [], 0.0)
+        law.m.mode, law.m.line_phi = Mode.CRUISE, 0.0
+        r_o = p.circle.radius_m
+        peer = PeerState(2, r_o * math.cos(beta), r_o * math.sin(beta), beta + math.pi / 2, Mode.ON_CIRCLE,
+                         r_o * math.cos(beta), r_o * math.sin(beta), beta, p.airframe.v_c_mps)
+        cmd = law.update(own, [peer], 0.05)
+        assert law.m.mode is Mode.CRUISE
+        return cmd.v_mps, math.hypot(2000.0 - peer.x_m, peer.y_m), p
+
+    slowed = []
+    for i in range(60):
+        beta = -1.2 + 0.02 * i
+        v3, d, p = cruise_speed(3.0, beta)
+        v1, _, _ = cruise_speed(1.0, beta)
+        assert d > p.detection_range_m
+        assert v1 == pytest.approx(p.airframe.v_max_mps)    # out of range: rule 3 does not see it
+        if d < 3.0 * p.detection_range_m and v3 < p.airframe.v_max_mps - 0.1:
+            slowed.append((beta, d))
+    assert slowed, "rule 3 never slowed for the far peer"
+    beta, d = slowed[0]
+    reach_short = 0.5 * (1.0 + d / p.detection_range_m)      # between the detection range and the peer
+    assert reach_short * p.detection_range_m < d
+    v, _, _ = cruise_speed(reach_short, beta)
+    assert v == pytest.approx(p.airframe.v_max_mps)
+
+
+def test_fast_traffic_reach_below_one_is_a_one_line_error():
+    with pytest.raises(ConfigError) as e:
+        _params("fast", fast_traffic_reach=0.5)
+    assert "coordination.fast_traffic_reach" in str(e.value) and "\n" not in str(e.value)

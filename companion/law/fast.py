@@ -108,6 +108,9 @@ class FastLaw(FastPredictions, CoordinationLaw):
         self._pad_rad = pad
         self._margin_m = 0.0
         self._ahead: tuple[float, float, float] | None = None
+        self._heard: Sequence[PeerState] = ()
+        reach = k.fast_traffic_reach
+        self._traffic_r = None if reach <= 1.0 else reach * params.detection_range_m
         self._loop_s = TWO_PI * params.r_l_m / self._v_arc
 
     # ------------------------------------------------------------------ main entry
@@ -121,6 +124,9 @@ class FastLaw(FastPredictions, CoordinationLaw):
         # the peers in detection range, for every rule (the paper's limited detection range: the speed
         # predictions too, so what fast decides never depends on how far a radio carries)
         self._peers = visible(x, y, peers, self.p.detection_range_m, self.uav_id)
+        # rule 3 (an optimisation, never a safety gate) reads the peers out to fast_traffic_reach
+        # detection ranges (the same list when that is 1); this tick only
+        self._heard = self._peers if self._traffic_r is None else visible(x, y, peers, self._traffic_r, self.uav_id)
         transitioned = False
         if not m.started:
             self._start(x, y, th, peers, t_s)

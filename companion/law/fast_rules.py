@@ -169,12 +169,14 @@ class FastPredictions:
         """Where every peer in view counts on the circle: ``(angle now, from when)`` pairs, the angle
         moving at omega_c; ``from when`` (s from now) is 0 for a peer on the circle or committed (its
         polar angle or slot), and for a peer cruising in, the time it reaches its own Decision Point
-        (its slot as it would get it at its speed now). Only the peers in detection range (the
-        paper's limited detection), as every rule; the speed is an optimisation, never a safety gate."""
+        (its slot as it would get it at its speed now). The peers in detection range (the paper's
+        limited detection), or out to ``fast_traffic_reach`` detection ranges where the radio carries
+        that far: the speed is an optimisation, never a safety gate, and every other rule (the DP's
+        clearance rule among them) sees only the detection range."""
         out = []
         p = self.p
         w_c = p.omega_circle_radps
-        for j in self._peers:
+        for j in self._heard:
             if j.uav_id == self.uav_id:
                 continue
             b = circle_angle(j)

@@ -211,6 +211,10 @@ class Coordination:
     #: drifted out 28 m on ArduPlane and 61 m on JSBSim in 4 m/s of wind. 0.96 suits the ideal
     #: kinematics (a campaign) only.
     fast_arc_turn_fraction: float = 0.8
+    #: ``fast`` only: rule 3 (the speed that meets a free slot, an optimisation and never a safety
+    #: gate) reads the peers out to this many detection ranges, where the radio carries that far;
+    #: every other rule sees the detection range only. 1 = the paper's limited detection everywhere
+    fast_traffic_reach: float = 1.0
     #: on the circle: ``slots`` (each UAV keeps the slot it arrived in, the paper's) or ``even`` (once
     #: every peer in view is on the circle, each UAV steers to the middle of its neighbours ahead and
     #: behind, so the swarm spreads evenly; README "Even spacing")
@@ -233,6 +237,9 @@ class Coordination:
             raise ConfigError(f"{path}.fast_arc_turn_fraction",
                               f"must be in (0, 1] (a fraction of omega_max), got {out.fast_arc_turn_fraction:g}",
                               "use 0.8 (20 % of the turn rate kept to hold the circle), 0.96 on the ideal kinematics only")
+        if not (math.isfinite(out.fast_traffic_reach) and out.fast_traffic_reach >= 1.0):
+            raise ConfigError(f"{path}.fast_traffic_reach", f"must be >= 1 (detection ranges), got {out.fast_traffic_reach:g}",
+                              "use 1 (the paper's limited detection) or how far the radio carries, e.g. 3")
         if out.clearance_c <= 1.0:
             raise ConfigError(f"{path}.clearance_c", f"must be > 1 (the paper's condition), got {out.clearance_c:g}",
                               "use 2.0, the paper's conservative value")
