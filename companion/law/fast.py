@@ -121,8 +121,8 @@ class FastLaw(FastPredictions, CoordinationLaw):
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(t_s)):
             return self._out(self._v_c, -self._w_nom, False)
         self._own_v = own.v_mps if (math.isfinite(own.v_mps) and own.v_mps > 0.0) else self._v_c
-        # the peers in detection range, for every rule (the paper's limited detection range: the speed
-        # predictions too, so what fast decides never depends on how far a radio carries)
+        # the peers in detection range, for every rule (the paper's limited detection range); rule 3's
+        # speed predictions too unless fast_traffic_reach lets them read farther
         self._peers = visible(x, y, peers, self.p.detection_range_m, self.uav_id)
         # rule 3 (an optimisation, never a safety gate) reads the peers out to fast_traffic_reach
         # detection ranges (the same list when that is 1); this tick only
