@@ -109,6 +109,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
         self._margin_m = 0.0
         self._ahead: tuple[float, float, float] | None = None
         self._heard: Sequence[PeerState] = ()
+        self._xy = (0.0, 0.0)
         reach = k.fast_traffic_reach
         self._traffic_r = None if reach <= 1.0 else reach * params.detection_range_m
         self._loop_s = TWO_PI * params.r_l_m / self._v_arc
@@ -124,9 +125,8 @@ class FastLaw(FastPredictions, CoordinationLaw):
         # the peers in detection range, for every rule (the paper's limited detection range); rule 3's
         # speed predictions too unless fast_traffic_reach lets them read farther
         self._peers = visible(x, y, peers, self.p.detection_range_m, self.uav_id)
-        # rule 3 (an optimisation, never a safety gate) reads the peers out to fast_traffic_reach
-        # detection ranges (the same list when that is 1); this tick only
-        self._heard = self._peers if self._traffic_r is None else visible(x, y, peers, self._traffic_r, self.uav_id)
+        # what rule 3 reads, this tick only (the farther peers sorted out when it asks: _traffic)
+        self._heard, self._xy = peers, (x, y)
         transitioned = False
         if not m.started:
             self._start(x, y, th, peers, t_s)

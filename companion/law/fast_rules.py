@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from .state import circle_angle
+from .state import circle_angle, visible
 from .geometry import TWO_PI, dist_point_segment, in_arc_behind
 from .types import Mode, PeerState
 
@@ -176,7 +176,9 @@ class FastPredictions:
         out = []
         p = self.p
         w_c = p.omega_circle_radps
-        for j in self._heard:
+        # rule 3 alone may read beyond the detection range (fast_traffic_reach > 1)
+        heard = self._peers if self._traffic_r is None else visible(*self._xy, self._heard, self._traffic_r, self.uav_id)
+        for j in heard:
             if j.uav_id == self.uav_id:
                 continue
             b = circle_angle(j)
