@@ -234,17 +234,12 @@ class FastLaw(FastPredictions, CoordinationLaw):
         lp_r = leave_point(m.loiter_cx, m.loiter_cy, r_l)
         if lp_r is None:
             return False
-        arc_r = wrap_2pi(th - math.atan2(-lp_r[1], -lp_r[0]))
-        cost_r = r_l * arc_r + math.hypot(*lp_r)
         cl = left_loiter_centre(x, y, th, r_l)
-        if math.hypot(*cl) < self._clear_centre_m + self.p.coordination.dp_tolerance_m:
-            return False          # the left circle would come within s of the objective circle
         lp_l = left_leave_point(cl[0], cl[1], r_l)
         if lp_l is None:
             return False
-        arc_l = wrap_2pi(math.atan2(-lp_l[1], -lp_l[0]) - th)
-        cost_l = r_l * arc_l + math.hypot(*lp_l)
-        if not cost_l + _TURN_SAVING_M < cost_r or not self._other_circle_clear(cl, x, y, peers):
+        if not sum(self._via_leave_point_m(th, lp_l, True)) + _TURN_SAVING_M < sum(self._via_leave_point_m(th, lp_r, False)) \
+                or not self._other_circle_clear(cl, x, y, peers):
             return False
         m.ccw = True
         m.loiter_cx, m.loiter_cy = cl
@@ -255,10 +250,19 @@ class FastLaw(FastPredictions, CoordinationLaw):
         m.reason = "initial loiter: left turn (shorter)"
         return True
 
+    def _via_leave_point_m(self, th: float, lp: tuple[float, float], ccw: bool) -> tuple[float, float]:
+        """The way to the centre by a loiter circle (``ccw``: turning left) from heading ``th``: the
+        arc to its Leave Point ``lp``, then the straight line in, in metres (rules 2 and 7)."""
+        to_c = math.atan2(-lp[1], -lp[0])
+        return self.p.r_l_m * wrap_2pi(to_c - th if ccw else th - to_c), math.hypot(*lp)
+
     def _other_circle_clear(self, cl: tuple[float, float], x: float, y: float, peers: Sequence[PeerState]) -> bool:
-        """A loiter circle about ``cl`` through our pose keeps ``2 R_l + s`` (centre to centre) from both
-        loiter circles through every visible peer's pose, and ``3 R_l + s`` from the path of every
-        peer flying in (rules 2 and 7)."""
+        """Rule 2's tests of a loiter circle about ``cl`` through our pose (rules 2 and 7): it keeps
+        ``s`` from the objective circle's margin (centre at least ``R_o + R_l + s`` out), ``2 R_l + s``
+        (centre to centre) from both loiter circles through every visible peer's pose, and ``3 R_l +
+        s`` from the path of every peer flying in."""
+        if math.hypot(*cl) < self._clear_centre_m + self.p.coordination.dp_tolerance_m:
+            return False
         r_l = self.p.r_l_m
         clear2 = self._circle_clear_m ** 2
         for j in visible(x, y, peers, self.p.detection_range_m, self.uav_id):
@@ -295,15 +299,13 @@ class FastLaw(FastPredictions, CoordinationLaw):
         else:
             c = left_loiter_centre(x, y, th, r_l)
             lp = left_leave_point(c[0], c[1], r_l)
-        if lp is None or math.hypot(*c) < self._clear_centre_m + self.p.coordination.dp_tolerance_m:
+        if lp is None:
             return False
-        to_lp = math.atan2(-lp[1], -lp[0])
-        arc = wrap_2pi(th - to_lp) if m.ccw else wrap_2pi(to_lp - th)
-        cost_new = r_l * arc + math.hypot(*lp)
+        arc_m, in_m = self._via_leave_point_m(th, lp, not m.ccw)
         cost_loop = r_l * max(0.0, TWO_PI - m.turned) + math.hypot(m.anchor_x, m.anchor_y)
-        if not cost_new + _TURN_SAVING_M < cost_loop or not self._other_circle_clear(c, x, y, self._peers):
+        if not arc_m + in_m + _TURN_SAVING_M < cost_loop or not self._other_circle_clear(c, x, y, self._peers):
             return False
-        self._ahead = (c[0], c[1], r_l * arc / self._v_arc)      # rule 5 from the Leave Point, once there
+        self._ahead = (c[0], c[1], arc_m / self._v_arc)      # rule 5 from the Leave Point, once there
         blocked, _ = self._blocking(lp[0], lp[1], self._peers, self._hyst_m)
         self._ahead = None
         if blocked:
