@@ -356,3 +356,29 @@ def test_fast_traffic_reach_below_one_is_a_one_line_error():
     with pytest.raises(ConfigError) as e:
         _params("fast", fast_traffic_reach=0.5)
     assert "coordination.fast_traffic_reach" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_clearance_loop_surely_refused_at_its_next_pass_is_timed_for_a_slot_further_on():
+    """Campaign case 8479 (3 UAVs, R_o / R_l = 2.1): a loop at the Decision Point takes about half the
+    circle's period, and the two UAVs on the circle are about half a circle apart, so every pass
+    brought one of them into UAV 2's clearance arc: five refusals and 811.8 s, 10.3 times the bound.
+    When the clearance rule will refuse it at the next pass at every loop speed, the loop is timed
+    for a slot one or two loops on."""
+    v_c = 29.591843165568097
+    p = LawParams.from_dicts(
+        {"v_c_mps": v_c, "v_min_mps": 0.8 * v_c, "v_max_mps": 1.2 * v_c, "omega_max_radps": 0.07095689069290922,
+         "r_uav_m": 1.5},
+        {"radius_m": 1081.143349934782},
+        {"clearance_c": 1.881612863770032, "safety_distance_m": 17.920206980022968, "strategy": "fast"})
+    starts = [UavStart(1, 2005.5716294222905, 3083.3419162934406, -1.9293522697520755),
+              UavStart(2, 642.5514979522911, -3434.7961995060055, 2.324492046847136),
+              UavStart(3, 257.4942255466028, -1301.8984623103236, -0.20897833615869654)]
+    sc = make_scenario("case-8479", p, starts, dt_s=0.02 / p.airframe.omega_max_radps, t_max_s=4000.0, settle_s=0.0)
+    res = simulate(sc, record=False)
+    joins = {t.uav_id: t.t_s for t in res.transitions if t.mode == "ON_CIRCLE"}
+    assert set(joins) == {1, 2, 3}
+    assert res.violation_steps == 0 and res.bound_violations == 0
+    refusals = [t for t in _loops(res, "clearance") if t.uav_id == 2]
+    assert 1 <= len(refusals) <= 2
+    assert joins[2] < 600.0
+    assert joins[2] / swarm_bound(sc).swarm_s < 7.0

@@ -206,24 +206,38 @@ class FastPredictions:
                 return False
         return True
 
-    def _fastest_free(self, dist_m: float, hi: float, lo: float) -> float:
+    def _speeds(self, hi: float, lo: float):
+        """The speeds rule 3 tries, from ``hi`` down to ``lo``."""
+        return (hi - (hi - lo) * i / (_SPEED_STEPS - 1) for i in range(_SPEED_STEPS))
+
+    def _fastest_free(self, traffic: list[tuple[float, float]], dist_m: float, hi: float, lo: float) -> float | None:
         """The fastest speed in [lo, hi] reaching the Decision Point (``dist_m`` away) as a free slot
-        passes; ``hi`` when none does (or nothing is on the circle)."""
-        m = self.m
-        traffic = self._traffic()
-        if not traffic or not math.isfinite(m.line_phi):
-            return hi
-        alpha_arr = m.line_phi + self.p.arrival_offset_rad
+        passes; None when none does."""
+        alpha_arr = self.m.line_phi + self.p.arrival_offset_rad
         t_fa = (self.p.d_dp_m - self.p.d_fcp_m + self.p.l_a_m) / self._v_arc
-        for i in range(_SPEED_STEPS):
-            cand = hi - (hi - lo) * i / (_SPEED_STEPS - 1)
+        for cand in self._speeds(hi, lo):
             if self._slot_free_after(traffic, dist_m / cand, alpha_arr, t_fa):
                 return cand
-        return hi
+        return None
+
+    def _surely_refused(self, traffic: list[tuple[float, float]], dist_m: float, hi: float, lo: float) -> bool:
+        """Will the Decision Point's clearance rule itself (its arc, not widened) refuse us ``dist_m``
+        on at every speed in [lo, hi], for the peers already on the circle or committed?"""
+        w_c = self.p.omega_circle_radps
+        arc = self.p.clearance_rad
+        alpha_arr = self.m.line_phi + self.p.arrival_offset_rad
+        slots = [b for b, t_from in traffic if t_from == 0.0]
+        return all(any(in_arc_behind(b + w_c * dist_m / cand, alpha_arr, arc) for b in slots)
+                   for cand in self._speeds(hi, lo))
 
     def _cruise_speed(self, x: float, y: float) -> float:
         d_go = math.hypot(x, y) - self.p.d_dp_m - self.p.coordination.dp_tolerance_m
-        v = self._fastest_free(d_go, self._v_max, self._v_min) if d_go > 0.0 else self._v_max
+        v = self._v_max
+        if d_go > 0.0 and math.isfinite(self.m.line_phi):
+            traffic = self._traffic()
+            free = self._fastest_free(traffic, d_go, self._v_max, self._v_min) if traffic else None
+            if free is not None:
+                v = free
         if d_go < self.p.r_l_m:
             # the last R_l before the Decision Point at no more than the loop's speed: a refusal there
             # loops on the R_l ground circle whose inner edge is only s outside the objective circle,
@@ -233,11 +247,26 @@ class FastPredictions:
         return self._follow_cap(v)
 
     def _loop_speed(self) -> float:
+        """A clearance loop's speed: the fastest that brings us back to the Decision Point as a free
+        slot passes. When the clearance rule will refuse us there at every speed, the loop is timed
+        for a slot one or two loops on: a loop near half the circle's period would otherwise bring
+        the UAVs on the circle into the arc at every pass (a resonance)."""
         m = self.m
-        if m.ca_cause != "clearance":
+        if m.ca_cause != "clearance" or not math.isfinite(m.line_phi):
             return self._v_arc
+        traffic = self._traffic()
+        if not traffic:
+            return self._v_arc
+        hi, lo = self._v_arc, self._v_min
         left = max(0.0, TWO_PI - m.turned) * self.p.r_l_m
-        return self._fastest_free(left, self._v_arc, self._v_min)
+        v = self._fastest_free(traffic, left, hi, lo)
+        if v is None and self._surely_refused(traffic, left, hi, lo):
+            loop_m = TWO_PI * self.p.r_l_m
+            for more in (1, 2):
+                v = self._fastest_free(traffic, left + more * loop_m, hi, lo)
+                if v is not None:
+                    break
+        return hi if v is None else v
 
     def _follow_cap(self, v: float) -> float:
         if not self.m.following:
