@@ -9,7 +9,9 @@ from companion.law import CoordinationLaw
 from companion.law.params import ConfigError, LawParams
 from companion.peers.codec import decode_orbit, orbit_payload
 from companion.scenario import UavStart
-from companion.law.types import Mode, OwnState
+from companion.law.types import Mode, OwnState, PeerState
+
+NAN = float("nan")
 from sitl.bound import swarm_bound
 from sitl.generate import make_scenario, satisfies_assumption1
 from sitl.kinematic import simulate
@@ -154,7 +156,6 @@ def test_the_peer_speed_reaches_the_law_from_the_message():
 
 def _cruiser(uid, r_m, polar_rad, v_mps=12.0, heading_off_rad=0.0):
     """A peer cruising in on its radial line at polar angle ``polar_rad``, ``r_m`` from the centre."""
-    from companion.law.types import PeerState
     x, y = r_m * math.cos(polar_rad), r_m * math.sin(polar_rad)
     return PeerState(uid, x, y, polar_rad + math.pi + heading_off_rad, Mode.CRUISE, x, y, float("nan"), v_mps)
 
@@ -203,7 +204,6 @@ def test_a_looping_peer_beside_our_path_counts_against_the_right_loop_we_may_beg
     circle on our left needs only R_l + s + hysteresis from our path (its own radius, and s), one on
     our right 3 R_l + s + hysteresis, as the paper's 2 R_l all round asked of both sides."""
     from companion.law.geometry import leave_point
-    from companion.law.types import PeerState
     p = _params("fast")
     law = CoordinationLaw(1, p)
     r_l = p.r_l_m
@@ -276,7 +276,6 @@ def _looping(law, turned_rad):
 
 
 def test_rule_7_turns_out_only_onto_a_clear_shorter_circle_with_a_free_corridor():
-    from companion.law.types import PeerState
     p = _params("fast")
     r_l = p.r_l_m
     law = CoordinationLaw(1, p)
@@ -320,7 +319,6 @@ def test_rule_3_reads_peers_beyond_the_detection_range_only_as_far_as_fast_traff
     """A UAV on the circle, out of detection range, will sit in our clearance arc if we fly on at
     v_max: with ``fast_traffic_reach`` 3 rule 3 sees it and slows; at the default 1 (the paper's
     limited detection) and at a reach short of it, rule 3 does not see it."""
-    from companion.law.types import PeerState
 
     def cruise_speed(reach, beta):
         p = _params("fast", fast_traffic_reach=reach)
@@ -382,3 +380,96 @@ def test_a_clearance_loop_surely_refused_at_its_next_pass_is_timed_for_a_slot_fu
     assert 1 <= len(refusals) <= 2
     assert joins[2] < 600.0
     assert joins[2] / swarm_bound(sc).swarm_s < 7.0
+
+
+def _case_166():
+    """Campaign case 166 (4 UAVs, R_o / R_l = 4.7): UAV 2's radial line met no free slot at any speed,
+    and the clearance rule refused it at its Decision Point: 399.7 s, 2.1 times the bound, before rule 8."""
+    v_c = 8.36899390443714
+    p = LawParams.from_dicts(
+        {"v_c_mps": v_c, "v_min_mps": 0.8 * v_c, "v_max_mps": 1.2 * v_c, "omega_max_radps": 0.0737022381690796,
+         "r_uav_m": 1.5},
+        {"radius_m": 713.4608341624705},
+        {"clearance_c": 1.6379337027264171, "safety_distance_m": 29.02400170639115, "strategy": "fast"})
+    starts = [UavStart(1, -1232.7992999546666, 1415.5575806752622, -2.5707775597048887),
+              UavStart(2, -1330.2325229445917, -1511.8684696005455, -1.7617669686540323),
+              UavStart(3, -900.4135881948075, -292.1869584737445, -2.787448435820338),
+              UavStart(4, -1860.8432584184002, 1293.0867394058923, 1.8519129047374685)]
+    return p, starts
+
+
+def _off_inbound(x, y, th):
+    return abs(math.remainder(th - math.atan2(-y, -x), 2 * math.pi))
+
+
+def test_a_cruise_with_no_free_slot_on_its_line_steers_for_one_only_where_no_deciding_peer_sees_it():
+    """Rule 8: UAV 2 of case 166 flies its cruise off inbound (the corridor turning with it) to meet a
+    free slot, and joins without a refusal; it steers only while every peer in detection range is on
+    the circle or committed, and never nearer the centre than a loop's reach outside the Decision
+    Point."""
+    p, starts = _case_166()
+    dt = 0.02 / p.airframe.omega_max_radps
+    sc = make_scenario("case-166", p, starts, dt_s=dt, t_max_s=4000.0, settle_s=0.0)
+    res = simulate(sc, sample_s=dt)
+    joins = {t.uav_id: t.t_s for t in res.transitions if t.mode == "ON_CIRCLE"}
+    assert set(joins) == {1, 2, 3, 4}
+    assert res.violation_steps == 0 and res.bound_violations == 0
+    assert not _loops(res)
+    assert max(joins.values()) < 300.0        # 399.7 s with a refusal at the DP before rule 8
+    by_t: dict[float, list] = {}
+    for row in res.rows:
+        by_t.setdefault(row[0], []).append(row)
+    law = FastLaw(2, p)
+    r_end = law._r_steer_end_m
+    steered = 0
+    for rows in by_t.values():
+        for (t, i, x, y, th, v, w, mode) in rows:
+            if mode != "CRUISE" or _off_inbound(x, y, th) < 0.6:
+                continue
+            steered += i == 2
+            assert math.hypot(x, y) > r_end - 2.0 * v * dt
+            # the peers' positions of this tick are within a step of what the law saw
+            for (_, j, xj, yj, _, _, _, mj) in rows:
+                if j != i and math.hypot(xj - x, yj - y) < p.detection_range_m - 2.0 * p.airframe.v_max_mps * dt:
+                    assert mj in ("ON_CIRCLE", "FINAL_APPROACH"), (t, i, j, mj)
+    assert steered > 0
+
+
+def _cruising_law(p, r0_m):
+    law = FastLaw(1, p)
+    law.update(OwnState(r0_m, 0.0, math.pi, p.airframe.v_max_mps), [], 0.0)
+    law.m.mode, law.m.line_phi, law.m.turn_chosen = Mode.CRUISE, 0.0, True
+    return law
+
+
+def test_rule_8_steers_only_when_no_speed_serves_and_no_peer_in_view_takes_corridor_decisions():
+    """On its radial line (x axis, inbound) a UAV meets a peer on the circle placed so that no speed in
+    [v_min, v_max] reaches the Decision Point as a free slot passes: it turns off inbound. With one
+    more peer in view that is still looping out of the way, it holds its line, as rule 3 alone."""
+    p, _ = _case_166()
+    r_o = p.circle.radius_m
+    r0 = FastLaw(1, p)._r_steer_end_m + 1.5 * p.r_l_m
+    own = OwnState(r0, 0.0, math.pi, p.airframe.v_max_mps)
+    found = None
+    for k in range(720):
+        b = -math.pi + 2 * math.pi * k / 720
+        peer = PeerState(5, r_o * math.cos(b), r_o * math.sin(b), b + math.pi / 2, Mode.ON_CIRCLE, NAN, NAN, b,
+                         p.airframe.v_c_mps)
+        law = _cruising_law(p, r0)
+        c = law.update(own, [peer], 0.1)
+        if c.mode is Mode.CRUISE and abs(c.omega_radps) > 0.5 * p.airframe.omega_max_radps:
+            found = peer, c
+            break
+    assert found is not None
+    peer, c = found
+    # the same, with a peer looping in view (its safety circle far off our corridor): no steering
+    far = p.detection_range_m * 0.8
+    looper = PeerState(6, r0, far, 0.0, Mode.INITIAL_LOITER, r0, far, NAN, p.airframe.v_c_mps)
+    law = _cruising_law(p, r0)
+    c2 = law.update(own, [peer, looper], 0.1)
+    assert c2.mode is Mode.CRUISE
+    assert abs(c2.omega_radps) < 1e-6
+    # nor does it steer when a speed serves: no peer at all
+    law = _cruising_law(p, r0)
+    c3 = law.update(own, [], 0.1)
+    assert abs(c3.omega_radps) < 1e-6 and c3.v_mps == p.airframe.v_max_mps

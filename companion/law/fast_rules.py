@@ -11,6 +11,13 @@ from .types import Mode, PeerState
 
 #: speeds tried by the slot prediction, from the fastest down
 _SPEED_STEPS = 16
+#: rule 8: the largest heading offset from inbound a cruise may steer (rad), tried in this many steps
+#: either way (0.3 rad gave 120 of the campaign's first 1,000 swarms beyond 1.6x, 0.6 114, 0.9 109,
+#: 1.2 106, 1.4 102, against 126 without)
+_STEER_MAX_RAD = 1.4
+_STEER_STEPS = 4
+_STEER_OFFSETS = tuple(d for k in range(1, _STEER_STEPS + 1) for d in (k * _STEER_MAX_RAD / _STEER_STEPS,
+                                                                        -k * _STEER_MAX_RAD / _STEER_STEPS))
 
 
 class FastPredictions:
@@ -231,13 +238,20 @@ class FastPredictions:
                    for cand in self._speeds(hi, lo))
 
     def _cruise_speed(self, x: float, y: float) -> float:
+        """Rule 3's cruise speed; when no speed on our radial line meets a free slot, rule 8's plan
+        (its heading offset left in ``_steer_rad`` for this tick, 0 when we hold the line)."""
         d_go = math.hypot(x, y) - self.p.d_dp_m - self.p.coordination.dp_tolerance_m
         v = self._v_max
+        self._steer_rad = 0.0
         if d_go > 0.0 and math.isfinite(self.m.line_phi):
             traffic = self._traffic()
             free = self._fastest_free(traffic, d_go, self._v_max, self._v_min) if traffic else None
             if free is not None:
                 v = free
+            elif traffic and self._may_steer():
+                plan = self._steer_plan(x, y, traffic)
+                if plan is not None:
+                    self._steer_rad, v = plan
         if d_go < self.p.r_l_m:
             # the last R_l before the Decision Point at no more than the loop's speed: a refusal there
             # loops on the R_l ground circle whose inner edge is only s outside the objective circle,
@@ -245,6 +259,52 @@ class FastPredictions:
             # at 23.5 m/s and cut 2.9 m inside R_o + s, 7.8 m from a UAV on the circle, s = 10 m)
             v = min(v, self._v_arc)
         return self._follow_cap(v)
+
+    # ------------------------------------------------------------------ rule 8: steer for a free slot
+
+    def _may_steer(self) -> bool:
+        """Rule 8's gate: every peer in detection range is on the circle or committed to its final
+        approach, so no peer that takes a corridor decision sees us (nor we it) while we steer."""
+        for j in self._peers:
+            if j.mode is not Mode.ON_CIRCLE and j.mode is not Mode.FINAL_APPROACH:
+                return False
+        return True
+
+    def _steer_plan(self, x: float, y: float, traffic: list[tuple[float, float]]) -> tuple[float, float] | None:
+        """Rule 8: ``(heading offset rad, speed)`` reaching the Decision Point soonest as a free slot
+        passes, flying at a fixed offset from inbound (a spiral: the polar angle moves by ``-tan(delta)
+        ln(r0 / r1)`` from radius r0 to r1) until ``_r_steer_end_m``, then straight in; None when none
+        does, or when we are already that near."""
+        p = self.p
+        r0 = math.hypot(x, y)
+        r_end = self._r_steer_end_m
+        if r0 <= r_end:
+            return None
+        r_dp = p.d_dp_m + p.coordination.dp_tolerance_m
+        phi0 = math.atan2(y, x)
+        log_r = math.log(r0 / r_end)
+        t_fa = (p.d_dp_m - p.d_fcp_m + p.l_a_m) / self._v_arc
+        best: tuple[float, float, float] | None = None
+        for delta in _STEER_OFFSETS:
+            alpha_arr = phi0 - math.tan(delta) * log_r + p.arrival_offset_rad
+            spiral_m = (r0 - r_end) / math.cos(delta)
+            for v in self._speeds(self._v_max, self._v_min):
+                t = (spiral_m + r_end - r_dp) / v
+                if best is not None and t >= best[0]:
+                    break          # slower speeds only arrive later
+                if self._slot_free_after(traffic, t, alpha_arr, t_fa):
+                    best = (t, delta, v)
+                    break
+        return None if best is None else (best[1], best[2])
+
+    def _steer_w(self, x: float, y: float, th: float, v: float) -> float:
+        """Rule 8's turn rate: hold the course ``_steer_rad`` off inbound (the spiral's own turn rate
+        fed forward)."""
+        delta = self._steer_rad
+        phi = math.atan2(y, x)
+        r = math.hypot(x, y)
+        err = (phi + math.pi + delta - th + math.pi) % TWO_PI - math.pi
+        return self._clamp_w(-v * math.sin(delta) / r + self._k_heading * err)
 
     def _loop_speed(self) -> float:
         """A clearance loop's speed: the fastest that brings us back to the Decision Point as a free
