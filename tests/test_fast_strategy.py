@@ -33,6 +33,13 @@ def _fly(starts, strategy, **coordination):
     return res, max(joins.values()) / swarm_bound(sc).swarm_s
 
 
+def _campaign_params(v_c, omega_max, radius, c, s):
+    """A campaign case's law (sitl.campaign_spec.law_params: v_min 0.8 v_c, v_max 1.2 v_c), strategy fast."""
+    return LawParams.from_dicts(
+        {"v_c_mps": v_c, "v_min_mps": 0.8 * v_c, "v_max_mps": 1.2 * v_c, "omega_max_radps": omega_max, "r_uav_m": 1.5},
+        {"radius_m": radius}, {"clearance_c": c, "safety_distance_m": s, "strategy": "fast"})
+
+
 def _loops(res, cause=""):
     return [t for t in res.transitions if t.mode == "COLLISION_AVOIDANCE" and cause in t.reason]
 
@@ -362,12 +369,8 @@ def test_a_clearance_loop_surely_refused_at_its_next_pass_is_timed_for_a_slot_fu
     brought one of them into UAV 2's clearance arc: five refusals and 811.8 s, 10.3 times the bound.
     When the clearance rule will refuse it at the next pass at every loop speed, the loop is timed
     for a slot one or two loops on."""
-    v_c = 29.591843165568097
-    p = LawParams.from_dicts(
-        {"v_c_mps": v_c, "v_min_mps": 0.8 * v_c, "v_max_mps": 1.2 * v_c, "omega_max_radps": 0.07095689069290922,
-         "r_uav_m": 1.5},
-        {"radius_m": 1081.143349934782},
-        {"clearance_c": 1.881612863770032, "safety_distance_m": 17.920206980022968, "strategy": "fast"})
+    p = _campaign_params(29.591843165568097, 0.07095689069290922, 1081.143349934782, 1.881612863770032,
+                         17.920206980022968)
     starts = [UavStart(1, 2005.5716294222905, 3083.3419162934406, -1.9293522697520755),
               UavStart(2, 642.5514979522911, -3434.7961995060055, 2.324492046847136),
               UavStart(3, 257.4942255466028, -1301.8984623103236, -0.20897833615869654)]
@@ -385,12 +388,8 @@ def test_a_clearance_loop_surely_refused_at_its_next_pass_is_timed_for_a_slot_fu
 def _case_166():
     """Campaign case 166 (4 UAVs, R_o / R_l = 4.7): UAV 2's radial line met no free slot at any speed,
     and the clearance rule refused it at its Decision Point: 399.7 s, 2.1 times the bound, before rule 8."""
-    v_c = 8.36899390443714
-    p = LawParams.from_dicts(
-        {"v_c_mps": v_c, "v_min_mps": 0.8 * v_c, "v_max_mps": 1.2 * v_c, "omega_max_radps": 0.0737022381690796,
-         "r_uav_m": 1.5},
-        {"radius_m": 713.4608341624705},
-        {"clearance_c": 1.6379337027264171, "safety_distance_m": 29.02400170639115, "strategy": "fast"})
+    p = _campaign_params(8.36899390443714, 0.0737022381690796, 713.4608341624705, 1.6379337027264171,
+                         29.02400170639115)
     starts = [UavStart(1, -1232.7992999546666, 1415.5575806752622, -2.5707775597048887),
               UavStart(2, -1330.2325229445917, -1511.8684696005455, -1.7617669686540323),
               UavStart(3, -900.4135881948075, -292.1869584737445, -2.787448435820338),
