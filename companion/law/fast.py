@@ -116,7 +116,6 @@ class FastLaw(FastPredictions, CoordinationLaw):
         # rule 8 steers no nearer the centre than this: a loop begun there stays s and the hysteresis
         # outside the Decision Point, inside which the peers committed to their final approach fly
         self._r_steer_end_m = params.d_dp_m + k.dp_tolerance_m + 2.0 * params.r_l_m + s + k.block_hysteresis_m
-        self._steer_rad = 0.0
 
     # ------------------------------------------------------------------ main entry
 
@@ -400,11 +399,11 @@ class FastLaw(FastPredictions, CoordinationLaw):
         if mode is Mode.COLLISION_AVOIDANCE:
             return self._out(self._loop_speed(), self._loiter_dir(x, y, th, v), transitioned)
         if mode is Mode.CRUISE:
-            v_cmd = self._cruise_speed(x, y)
-            if self._steer_rad != 0.0:
+            v_cmd, delta = self._cruise_plan(x, y)
+            if delta != 0.0:
                 # rule 8: the corridor is the radial line through where we are (as the peers read it)
                 m.line_phi = math.atan2(y, x)
-                return self._out(v_cmd, self._steer_w(x, y, th, v), transitioned)
+                return self._out(v_cmd, self._steer_w(x, y, th, v, delta), transitioned)
             return self._out(v_cmd, self._line_follow(x, y, th, m.line_phi), transitioned)
         if mode is Mode.FINAL_APPROACH:
             w = self._loiter(x, y, th, v) if m.fa_turning else self._line_follow(x, y, th, m.line_phi)

@@ -4,6 +4,7 @@ rule 6 (clear of a looping peer's circle) and rule 3 (the speed that meets a fre
 from __future__ import annotations
 
 import math
+from typing import Iterator
 
 from .state import circle_angle, visible
 from .geometry import TWO_PI, dist_point_segment, in_arc_behind
@@ -12,8 +13,8 @@ from .types import Mode, PeerState
 #: speeds tried by the slot prediction, from the fastest down
 _SPEED_STEPS = 16
 #: rule 8: the largest heading offset from inbound a cruise may steer (rad), tried in this many steps
-#: either way (0.3 rad gave 120 of the campaign's first 1,000 swarms beyond 1.6x, 0.6 114, 0.9 109,
-#: 1.2 106, 1.4 102, against 126 without)
+#: either way (in a scratch script, 0.3 rad gave 120 of the campaign's first 1,000 swarms beyond 1.6x,
+#: 0.6 114, 0.9 109, 1.2 106, 1.4 102, against 126 without; this code at 1.4, 103)
 _STEER_MAX_RAD = 1.4
 _STEER_STEPS = 4
 _STEER_OFFSETS = tuple(d for k in range(1, _STEER_STEPS + 1) for d in (k * _STEER_MAX_RAD / _STEER_STEPS,
@@ -213,7 +214,7 @@ class FastPredictions:
                 return False
         return True
 
-    def _speeds(self, hi: float, lo: float):
+    def _speeds(self, hi: float, lo: float) -> Iterator[float]:
         """The speeds rule 3 tries, from ``hi`` down to ``lo``."""
         return (hi - (hi - lo) * i / (_SPEED_STEPS - 1) for i in range(_SPEED_STEPS))
 
@@ -237,12 +238,12 @@ class FastPredictions:
         return all(any(in_arc_behind(b + w_c * dist_m / cand, alpha_arr, arc) for b in slots)
                    for cand in self._speeds(hi, lo))
 
-    def _cruise_speed(self, x: float, y: float) -> float:
-        """Rule 3's cruise speed; when no speed on our radial line meets a free slot, rule 8's plan
-        (its heading offset left in ``_steer_rad`` for this tick, 0 when we hold the line)."""
+    def _cruise_plan(self, x: float, y: float) -> tuple[float, float]:
+        """``(speed, heading offset from inbound)`` in cruise: rule 3's speed on our radial line (offset
+        0); when no speed there meets a free slot, rule 8's plan."""
         d_go = math.hypot(x, y) - self.p.d_dp_m - self.p.coordination.dp_tolerance_m
         v = self._v_max
-        self._steer_rad = 0.0
+        delta = 0.0
         if d_go > 0.0 and math.isfinite(self.m.line_phi):
             traffic = self._traffic()
             free = self._fastest_free(traffic, d_go, self._v_max, self._v_min) if traffic else None
@@ -251,14 +252,14 @@ class FastPredictions:
             elif traffic and self._may_steer():
                 plan = self._steer_plan(x, y, traffic)
                 if plan is not None:
-                    self._steer_rad, v = plan
+                    delta, v = plan
         if d_go < self.p.r_l_m:
             # the last R_l before the Decision Point at no more than the loop's speed: a refusal there
             # loops on the R_l ground circle whose inner edge is only s outside the objective circle,
             # and an airframe still at v_max turns wider than R_l even at omega_max (ArduPlane came in
             # at 23.5 m/s and cut 2.9 m inside R_o + s, 7.8 m from a UAV on the circle, s = 10 m)
             v = min(v, self._v_arc)
-        return self._follow_cap(v)
+        return self._follow_cap(v), delta
 
     # ------------------------------------------------------------------ rule 8: steer for a free slot
 
@@ -297,10 +298,9 @@ class FastPredictions:
                     break
         return None if best is None else (best[1], best[2])
 
-    def _steer_w(self, x: float, y: float, th: float, v: float) -> float:
-        """Rule 8's turn rate: hold the course ``_steer_rad`` off inbound (the spiral's own turn rate
-        fed forward)."""
-        delta = self._steer_rad
+    def _steer_w(self, x: float, y: float, th: float, v: float, delta: float) -> float:
+        """Rule 8's turn rate: hold the course ``delta`` off inbound (the spiral's own turn rate fed
+        forward)."""
         phi = math.atan2(y, x)
         r = math.hypot(x, y)
         err = (phi + math.pi + delta - th + math.pi) % TWO_PI - math.pi
