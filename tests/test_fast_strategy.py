@@ -10,12 +10,12 @@ from companion.law.params import ConfigError, LawParams
 from companion.peers.codec import decode_orbit, orbit_payload
 from companion.scenario import UavStart
 from companion.law.types import Mode, OwnState, PeerState
-
-NAN = float("nan")
 from sitl.bound import swarm_bound
 from sitl.generate import make_scenario, satisfies_assumption1
 from sitl.kinematic import simulate
 from tests.helpers import PAPER_AIRFRAME, PAPER_CIRCLE
+
+NAN = float("nan")
 
 
 def _params(strategy, **coordination):
