@@ -135,6 +135,7 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     seen_by: list[Sequence[PeerState]] = [() for _ in rng]    # no messages yet at the first step
     # next step's state; the lists swap each step (this step's positions stay for the separation)
     xs2, ys2, ths2 = [0.0] * n, [0.0] * n, [0.0] * n
+    owns = [OwnState(nan, nan, nan, nan) for _ in rng]
     while True:
         t = step * dt
         sampled = step % sample_every == 0
@@ -146,7 +147,9 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
         sent = msgs[(step + 1) & 1]
         for i in rng:
             x, y, th = xs[i], ys[i], ths[i]
-            c = updates[i](OwnState(x, y, th, vs[i]), seen_by[i], t)
+            own = owns[i]              # reused: a law reads its own state during the call only
+            own.x_m, own.y_m, own.theta_rad, own.v_mps = x, y, th, vs[i]
+            c = updates[i](own, seen_by[i], t)
             mo = c.mode
             if c.transitioned:
                 trans_append(Transition(t, ids[i], mo.name, c.reason))
