@@ -69,6 +69,29 @@ def test_the_single_uav_path_cruise_fcp_and_arrival():
     assert wrap_pi(math.atan2(y, x) - (phi + p.arrival_offset_rad)) == pytest.approx(0.0, abs=0.002)
 
 
+@pytest.mark.parametrize("strategy", ["paper", "fast"])
+@pytest.mark.parametrize("off_rad", [-0.15, 0.0, 0.15])
+def test_that_the_final_turn_ends_with_the_heading_on_the_tangent_however_it_began(strategy, off_rad):
+    # a real airframe can reach the FCP off inbound (ArduPlane: 9 deg right after a steered cruise);
+    # turning psi from there arrived 15 deg past the tangent and swung 14.4 m outside the circle
+    p = paper_params(strategy=strategy)
+    law = CoordinationLaw(1, p)
+    law.update(OwnState(3000.0, 0.0, math.pi, 10.0), [], 0.0)
+    m = law.m
+    m.mode, m.line_phi, m.fa_turning = Mode.FINAL_APPROACH, 0.0, False
+    m.slot_alpha0, m.slot_t0 = p.arrival_offset_rad, 20.0
+    dt = 0.05
+    track = fly(law, p.d_fcp_m + 0.2, 0.0, math.pi - off_rad, dt, 60.0, until=lambda c: c.mode is Mode.ON_CIRCLE, t0=1.0)
+    t, x, y, th, c = track[-1]
+    assert c.mode is Mode.ON_CIRCLE and any("final turn" in r[4].reason for r in track)
+    err = wrap_pi(th - (math.atan2(y, x) + math.pi / 2))
+    # on the tangent within the tolerance and one step's turn, whether the turn began right of inbound
+    # (pre-turned), on it, or left of it
+    assert -p.airframe.omega_max_radps * dt <= err <= p.coordination.loop_tolerance_rad, (off_rad, err)
+    if off_rad == 0.0:     # begun on the line: on the circle too (off it, the on-circle tracking closes the rest)
+        assert math.hypot(x, y) == pytest.approx(p.circle.radius_m, abs=0.5)
+
+
 def test_that_on_the_circle_it_follows_its_virtual_leader_within_bounds():
     p = paper_params()
     law = CoordinationLaw(1, p)

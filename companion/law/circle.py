@@ -37,22 +37,27 @@ class CircleFlight:
                 return False
         return True
 
-    def _final_step(self, x: float, y: float, dth: float) -> tuple[bool, bool]:
+    def _final_step(self, x: float, y: float, th: float) -> tuple[bool, bool]:
         """FINAL_APPROACH: straight in to the FCP, then the final turn (its circle externally tangent
-        to the objective circle) until ``psi`` is turned. Returns (the turn began, arrived: ON_CIRCLE)."""
+        to the objective circle) until the heading is the circle's counter-clockwise tangent where
+        the UAV is (within ``loop_tolerance_rad``). Returns (the turn began, arrived: ON_CIRCLE).
+
+        The end is the heading itself, not ``psi`` of turn counted from where the turn began: a real
+        airframe can begin the turn a few degrees off inbound (ArduPlane began it 9 deg right of
+        inbound after rule 8 steered, turned ``psi`` more, arrived 15 deg past the tangent pointing
+        out, and swung 14.4 m outside the circle with s = 10 m). Ideally flown, both ends coincide."""
         m = self.m
         if not m.fa_turning:
             if math.hypot(x, y) - 0.5 * m.lead_m <= self.p.d_fcp_m + self.p.coordination.fcp_tolerance_m:
                 m.fa_turning = True
-                m.turned = 0.0
                 ph, r_l = m.line_phi, self.p.r_l_m
                 m.loiter_cx = self.p.d_fcp_m * math.cos(ph) - r_l * math.sin(ph)
                 m.loiter_cy = self.p.d_fcp_m * math.sin(ph) + r_l * math.cos(ph)
                 m.reason = "final cruise point reached: final turn"
                 return True, False
             return False, False
-        m.turned += dth
-        if m.turned >= self.p.psi_rad - self.p.coordination.loop_tolerance_rad:
+        # heading minus the tangent: pi/2 at the FCP, falling as the UAV turns right onto the circle
+        if wrap_pi(th - math.atan2(y, x) - _HALF_PI) <= self.p.coordination.loop_tolerance_rad:
             m.mode = _ON_CIRCLE
             m.reason = "arrival point reached"
             return False, True

@@ -202,7 +202,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
 
         if mode is Mode.FINAL_APPROACH:
             m.anchor_x, m.anchor_y = x, y
-            began, arrived = self._final_step(x, y, dth)
+            began, arrived = self._final_step(x, y, th)
             if arrived:
                 return self._command(x, y, th, t_s, True)
             if began:

@@ -167,7 +167,7 @@ class CoordinationLaw(CircleFlight):
 
         if mode is _FINAL_APPROACH:
             m.anchor_x, m.anchor_y = x, y
-            began, arrived = self._final_step(x, y, dth)
+            began, arrived = self._final_step(x, y, th)
             if arrived:
                 return self._command(x, y, th, t_s, True)
             transitioned = transitioned or began

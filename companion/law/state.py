@@ -30,7 +30,7 @@ class Memory:
     anchor_x: float = NAN          # safety-circle centre / corridor start (see PeerState)
     anchor_y: float = NAN
     line_phi: float = NAN          # polar angle of the radial cruise line
-    turned: float = 0.0            # turn accumulated in the current loiter or final-approach arc (rad)
+    turned: float = 0.0            # turn accumulated in the current loiter (rad)
     loiter_cx: float = NAN         # centre of the ground circle flown while loitering / in the final turn
     loiter_cy: float = NAN
     last_theta: float = NAN
