@@ -13,13 +13,15 @@ import pytest
 import yaml
 
 SCENARIO = Path(__file__).resolve().parents[1] / "configs" / "scenarios" / "sitl_fast3.yaml"
+#: sitl_fast3 with UAV 3 where no speed on its radial line meets a free slot: rule 8 steers it
+STEER = SCENARIO.with_name("sitl_fast3_steer.yaml")
 BIN = os.environ.get("ORBIT_ARDUPLANE")
 needs_arduplane = pytest.mark.skipif(not BIN or not Path(BIN).is_file(),
                                      reason="ORBIT_ARDUPLANE is unset or not a file (an ArduPlane SITL binary)")
 
 
-def fly_fast(out: Path, *extra: str):
-    r = subprocess.run([sys.executable, "-m", "companion.cli", "demo", str(SCENARIO), "--strategy", "fast",
+def fly_fast(out: Path, *extra: str, scenario: Path = SCENARIO):
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "demo", str(scenario), "--strategy", "fast",
                         "--speedup", "10", "--settle-s", "20", "--no-plots", "--quiet", "--out", str(out), *extra],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -66,3 +68,12 @@ def test_that_an_unknown_demo_strategy_is_one_line_exit_2_and_nothing_flown(tmp_
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "--strategy" in r.stderr and "paper, fast" in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+@needs_arduplane
+def test_that_a_cruise_rule_8_may_steer_on_real_arduplane_still_arrives_within_s_of_the_circle(tmp_path):
+    # the takeoffs shift the starts, so UAV 3 steers in some runs only (up to 0.78-1.41 rad in 3 of 5):
+    # steered, it began its final turn up to 9 deg off inbound, and ending that turn on psi of turn
+    # rather than on the tangent swung it 14.4 m outside the circle (s = 10 m)
+    out = tmp_path / "out"
+    check_converged_and_separated(out, fly_fast(out, "--autopilot", "arduplane", "--arduplane", BIN, scenario=STEER))
