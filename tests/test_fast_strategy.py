@@ -188,22 +188,52 @@ def test_predicted_passing_counts_the_loop_each_may_begin_on_its_right():
     """Rule 5: a UAV that may still loop occupies, beside its track, the right loop it would begin
     (a disc of R_l centred R_l to the right of its course), not a disc of 2 R_l all round. Two UAVs
     flying in abreast at one speed on converging radial lines, either side: the loops then need
-    them 2 R_l + s + hysteresis apart up to their Decision Points (4 R_l + ... before), and the
-    final arcs (discs of l_a about the FCPs) 2 l_a + s + hysteresis at their FCPs."""
+    them 2 R_l + s + hysteresis apart up to their Decision Points (4 R_l + ... before). The final
+    arcs, each in the disc on its chord (radius R_l sin(psi / 2)), need less: the loops decide."""
     p = _params("fast")
     law = CoordinationLaw(1, p)
     law._own_v = 12.0
     base = p.safety_distance_m + p.coordination.block_hysteresis_m
     r_l, l_a = p.r_l_m, p.l_a_m
-    assert 2.0 * r_l + base < 2.0 * l_a + base < 4.0 * r_l + base    # (the paper airframe, R_o 1 km)
+    rho = r_l * math.sin(0.5 * p.psi_rad)
+    # (the paper airframe, R_o 1 km: with discs of l_a about the FCPs, the arcs decided, at 2 l_a + base)
+    assert 2.0 * rho + base < 2.0 * r_l + base < 2.0 * l_a + base < 4.0 * r_l + base
 
-    def clear_at_fcp(gap_m, side):
-        half = math.asin(0.5 * gap_m / p.d_fcp_m)         # the chord between the two lines at the FCP
+    def clear_at_dp(gap_m, side):
+        half = math.asin(0.5 * gap_m / p.d_dp_m)          # the chord between the two lines at the DP
         return law._passes_clear(3000.0, 0.0, _cruiser(2, 3000.0, side * 2.0 * half))
 
     for side in (1.0, -1.0):
-        assert clear_at_fcp(2.0 * l_a + base + 10.0, side)    # refused by 2 R_l all round
-        assert not clear_at_fcp(2.0 * l_a + base - 10.0, side)
+        assert clear_at_dp(2.0 * r_l + base + 10.0, side)
+        assert not clear_at_dp(2.0 * r_l + base - 10.0, side)
+
+
+def test_a_final_arc_is_held_in_the_disc_on_its_chord_and_only_a_pose_on_such_an_arc_has_one():
+    """Rules 5 and 6 place a final arc in the disc whose diameter is its chord, FCP to arrival point
+    (or the rest of it, from a pose on it): every point of the ideal arc lies in it, the arrival
+    point on its edge. A pose whose right circle is not R_o + R_l out is on no final arc."""
+    p = _params("fast")
+    law = CoordinationLaw(1, p)
+    r_l, r_o, phi = p.r_l_m, p.circle.radius_m, 0.7
+    fcp = (p.d_fcp_m * math.cos(phi), p.d_fcp_m * math.sin(phi))
+    c = (fcp[0] - r_l * math.sin(phi), fcp[1] + r_l * math.cos(phi))      # the final turn's centre
+    start = math.atan2(fcp[1] - c[1], fcp[0] - c[0])
+    for k in range(0, 10):                 # from the FCP, and from poses along the arc
+        a0 = start - k * p.psi_rad / 10.0
+        x, y = c[0] + r_l * math.cos(a0), c[1] + r_l * math.sin(a0)
+        th = a0 - math.pi / 2             # clockwise about c
+        mx, my, rad = law._arc_disc(x, y, th)
+        rest = [a0 - (a0 - (start - p.psi_rad)) * i / 50.0 for i in range(51)]
+        far = max(math.hypot(c[0] + r_l * math.cos(a) - mx, c[1] + r_l * math.sin(a) - my) for a in rest)
+        assert far <= rad + 1e-6
+        end = (c[0] + r_l * math.cos(rest[-1]), c[1] + r_l * math.sin(rest[-1]))
+        assert math.hypot(*end) == pytest.approx(r_o, abs=1e-6)             # the arrival point
+        assert math.hypot(end[0] - mx, end[1] - my) == pytest.approx(rad, abs=1e-6)
+        if k == 0:
+            assert rad == pytest.approx(r_l * math.sin(0.5 * p.psi_rad)) and rad < 0.5 * p.l_a_m
+    # off any final arc: heading inbound 300 m outside the FCP, or on the FCP heading outbound
+    assert law._arc_disc(fcp[0] * 1.3, fcp[1] * 1.3, phi + math.pi) is None
+    assert law._arc_disc(fcp[0], fcp[1], phi) is None
 
 
 def test_a_looping_peer_beside_our_path_counts_against_the_right_loop_we_may_begin():
@@ -254,7 +284,7 @@ def test_a_uav_looping_for_a_blocked_corridor_turns_out_of_the_loop_once_it_is_f
     """Rule 7: UAV 1 cruises in and is blocked by UAV 2 leaving its loiter across the corridor. The
     paper's law loops a whole circle; fast turns out of the loop on the left circle through its pose
     as soon as the corridor from that circle's Leave Point is free, and leaves from there."""
-    starts = [UavStart(1, 3000.0, 0.0, math.pi), UavStart(2, 2600.0, -250.0, 3.0 * math.pi / 2.0)]
+    starts = [UavStart(1, 3000.0, 0.0, math.pi), UavStart(2, 2800.0, -250.0, 3.0 * math.pi / 2.0)]
     loop_s = 2.0 * math.pi * _params("fast").r_l_m / 10.0
     fast, r_fast = _fly(starts, "fast")
     one = [t for t in fast.transitions if t.uav_id == 1 and t.t_s > 0.05]

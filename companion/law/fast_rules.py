@@ -7,7 +7,7 @@ import math
 from typing import Iterator
 
 from .state import circle_angle, visible
-from .geometry import TWO_PI, dist_point_segment, in_arc_behind
+from .geometry import TWO_PI, dist_point_segment, in_arc_behind, wrap_2pi
 from .types import Mode, PeerState
 
 #: speeds tried by the slot prediction, from the fastest down
@@ -26,23 +26,47 @@ class FastPredictions:
 
     # ------------------------------------------------------------------ rule 5: predicted passing
 
-    def _track(self, x: float, y: float, v: float, committed: bool, turning: bool) -> list[tuple]:
+    def _arc_disc(self, x: float, y: float, th: float) -> tuple[float, float, float] | None:
+        """``(centre x, centre y, radius)`` of the disc that holds the rest of a final arc flown from
+        the pose ``(x, y, th)``: the right turn about ``c = (x, y) + R_l (sin th, -cos th)`` to the
+        arrival point ``a = c R_o / |c|``. Less than half a turn, so the arc lies in the disc on its
+        chord as a diameter (for the whole arc from the FCP, radius ``R_l sin(psi / 2)``, about half
+        of ``l_a``). None unless the pose is on a final arc: ``c`` is ``R_o + R_l`` out within 5 % of
+        R_l, and the turn still to fly to the arrival point at most ``psi`` (and 0.05 rad)."""
+        p = self.p
+        r_l = p.r_l_m
+        cx, cy = x + r_l * math.sin(th), y - r_l * math.cos(th)
+        dc = math.hypot(cx, cy)
+        if abs(dc - p.circle.radius_m - r_l) > 0.05 * r_l:
+            return None
+        k = p.circle.radius_m / dc
+        ax, ay = cx * k, cy * k
+        # clockwise about c from the pose to the arrival point (c's point nearest the centre)
+        if wrap_2pi(math.atan2(y - cy, x - cx) - math.atan2(-cy, -cx)) > p.psi_rad + 0.05:
+            return None
+        return 0.5 * (x + ax), 0.5 * (y + ay), 0.5 * math.hypot(x - ax, y - ay)
+
+    def _track(self, x: float, y: float, v: float, committed: bool, turning: bool,
+               th: float = math.nan) -> list[tuple]:
         """The nominal future of a UAV flying straight in along its radial line at ``v``, then its final
-        arc (a disc of radius l_a about its FCP), then on the circle (gone): pieces
+        arc (the disc of :meth:`_arc_disc`), then on the circle (gone): pieces
         ``(t0_s, t1_s, x0, y0, vx, vy, radius_m, reach_m)``, ``reach_m`` being how far a loop it may
         begin there can take it (2 R_l before its Decision Point: :meth:`_shapes` places that loop on
         its right; 0 once ``committed`` to its final approach: that never loops). ``turning``:
-        already in its final arc here."""
+        already in its final arc here, with heading ``th`` (off its arc's circle: a disc of l_a about it)."""
         p = self.p
         v = max(v, p.airframe.v_min_mps)
         arc_s = p.l_a_m / v
         if turning:
-            return [(0.0, arc_s, x, y, 0.0, 0.0, p.l_a_m, 0.0)]
+            disc = self._arc_disc(x, y, th) if math.isfinite(th) else None
+            cx, cy, rad = disc if disc is not None else (x, y, p.l_a_m)
+            return [(0.0, arc_s, cx, cy, 0.0, 0.0, rad, 0.0)]
         d = math.hypot(x, y)
         t_f = max(0.0, d - p.d_fcp_m) / v
         ux, uy = -x / d, -y / d
         fx, fy = x + ux * v * t_f, y + uy * v * t_f
-        arc = (t_f, t_f + arc_s, fx, fy, 0.0, 0.0, p.l_a_m, 0.0)
+        cx, cy, rad = self._arc_disc(-ux * p.d_fcp_m, -uy * p.d_fcp_m, math.atan2(uy, ux))
+        arc = (t_f, t_f + arc_s, cx, cy, 0.0, 0.0, rad, 0.0)
         if committed:
             return [(0.0, t_f, x, y, ux * v, uy * v, 0.0, 0.0), arc]
         t_dp = max(0.0, d - p.d_dp_m) / v
@@ -67,7 +91,7 @@ class FastPredictions:
         if math.hypot(ax, ay) <= p.d_fcp_m or d_j <= 0.0:
             return False
         fa = j.mode is Mode.FINAL_APPROACH
-        theirs = self._track(j.x_m, j.y_m, j.v_mps, fa, fa and d_j <= p.d_fcp_m + 1.0)
+        theirs = self._track(j.x_m, j.y_m, j.v_mps, fa, fa and d_j <= p.d_fcp_m + 1.0, j.theta_rad)
         their_shapes = [self._shapes(bvx, bvy, br, be) for (_, _, _, _, bvx, bvy, br, be) in theirs]
         if not self._apart_tracks(self._mine(ax, ay, self._own_v), theirs, their_shapes):
             return False
@@ -141,7 +165,7 @@ class FastPredictions:
         """Rule 6: j loops on a loiter circle (initial loiter or collision avoidance) and our whole
         path to the circle stays clear of that circle by s, and so does any loop we may begin (before
         our Decision Point a right loop: a disc of R_l centred R_l to the right of our path; none
-        after; our final arc within l_a of our FCP). While j
+        after; our final arc in the disc on its chord: :meth:`_arc_disc`). While j
         loops nothing of ours can come near it; when it leaves, it decides by the rules with us in
         view, as any UAV at its Leave Point."""
         if j.mode is not Mode.INITIAL_LOITER and j.mode is not Mode.COLLISION_AVOIDANCE:
@@ -157,6 +181,7 @@ class FastPredictions:
         r_l = p.r_l_m
         dp = (ax * p.d_dp_m / d, ay * p.d_dp_m / d)
         fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
+        arc = self._arc_disc(fcp[0], fcp[1], math.atan2(-ay, -ax))     # our final arc from it
         base = r_l + p.safety_distance_m + self._hyst_m + self._margin_m
         # a loop we begin before our DP is a right loop: its circle's centre R_l to the right of our path
         rx, ry = -ay / d * r_l, ax / d * r_l
@@ -167,7 +192,7 @@ class FastPredictions:
                 return False
             if dist_point_segment(cx, cy, dp[0], dp[1], fcp[0], fcp[1]) < base:
                 return False
-            if math.hypot(cx - fcp[0], cy - fcp[1]) < base + p.l_a_m:
+            if math.hypot(cx - arc[0], cy - arc[1]) < base + arc[2]:
                 return False
         return True
 
