@@ -65,7 +65,8 @@ class FastPredictions:
         t_f = max(0.0, d - p.d_fcp_m) / v
         ux, uy = -x / d, -y / d
         fx, fy = x + ux * v * t_f, y + uy * v * t_f
-        cx, cy, rad = self._arc_disc(-ux * p.d_fcp_m, -uy * p.d_fcp_m, math.atan2(uy, ux))
+        # (at the FCP, inbound, the arc's circle is R_o + R_l out by the FCP's construction)
+        cx, cy, rad = self._arc_disc(fx, fy, math.atan2(uy, ux)) or (fx, fy, p.l_a_m)
         arc = (t_f, t_f + arc_s, cx, cy, 0.0, 0.0, rad, 0.0)
         if committed:
             return [(0.0, t_f, x, y, ux * v, uy * v, 0.0, 0.0), arc]
@@ -181,7 +182,7 @@ class FastPredictions:
         r_l = p.r_l_m
         dp = (ax * p.d_dp_m / d, ay * p.d_dp_m / d)
         fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
-        arc = self._arc_disc(fcp[0], fcp[1], math.atan2(-ay, -ax))     # our final arc from it
+        arc = self._arc_disc(fcp[0], fcp[1], math.atan2(-ay, -ax)) or (fcp[0], fcp[1], p.l_a_m)  # our final arc
         base = r_l + p.safety_distance_m + self._hyst_m + self._margin_m
         # a loop we begin before our DP is a right loop: its circle's centre R_l to the right of our path
         rx, ry = -ay / d * r_l, ax / d * r_l
