@@ -231,6 +231,8 @@ def test_a_final_arc_is_held_in_the_disc_on_its_chord_and_only_a_pose_on_such_an
         assert math.hypot(end[0] - mx, end[1] - my) == pytest.approx(rad, abs=1e-6)
         if k == 0:
             assert rad == pytest.approx(r_l * math.sin(0.5 * p.psi_rad)) and rad < 0.5 * p.l_a_m
+            # the whole arc's disc as the rules take it for a radial line (turned from the line at 0)
+            assert law._line_arc_disc(math.cos(phi), math.sin(phi)) == pytest.approx((mx, my, rad))
     # off any final arc: heading inbound 300 m outside the FCP, or on the FCP heading outbound
     assert law._arc_disc(fcp[0] * 1.3, fcp[1] * 1.3, phi + math.pi) is None
     assert law._arc_disc(fcp[0], fcp[1], phi) is None

@@ -110,6 +110,10 @@ class FastLaw(FastPredictions, CoordinationLaw):
         self._ahead: tuple[float, float, float] | None = None
         self._heard: Sequence[PeerState] = ()
         self._xy = (0.0, 0.0)
+        # rules 5 and 6: the disc on the final arc's chord, FCP to arrival point, for the line at angle 0
+        f_m, a_off = params.d_fcp_m, params.arrival_offset_rad
+        a_x, a_y = r_o * math.cos(a_off), r_o * math.sin(a_off)
+        self._arc0 = (0.5 * (f_m + a_x), 0.5 * a_y, 0.5 * math.hypot(f_m - a_x, a_y))
         reach = k.fast_traffic_reach
         self._traffic_r = None if reach <= 1.0 else reach * params.detection_range_m
         self._loop_s = TWO_PI * params.r_l_m / self._v_arc

@@ -46,6 +46,12 @@ class FastPredictions:
             return None
         return 0.5 * (x + ax), 0.5 * (y + ay), 0.5 * math.hypot(x - ax, y - ay)
 
+    def _line_arc_disc(self, cos_phi: float, sin_phi: float) -> tuple[float, float, float]:
+        """:meth:`_arc_disc` of the whole final arc, from the FCP of the radial line at polar angle
+        ``phi``: the disc of the line at angle 0 (``_arc0``, made once), turned to ``phi``."""
+        mx, my, rad = self._arc0
+        return cos_phi * mx - sin_phi * my, sin_phi * mx + cos_phi * my, rad
+
     def _track(self, x: float, y: float, v: float, committed: bool, turning: bool,
                th: float = math.nan) -> list[tuple]:
         """The nominal future of a UAV flying straight in along its radial line at ``v``, then its final
@@ -64,9 +70,7 @@ class FastPredictions:
         d = math.hypot(x, y)
         t_f = max(0.0, d - p.d_fcp_m) / v
         ux, uy = -x / d, -y / d
-        fx, fy = x + ux * v * t_f, y + uy * v * t_f
-        # (at the FCP, inbound, the arc's circle is R_o + R_l out by the FCP's construction)
-        cx, cy, rad = self._arc_disc(fx, fy, math.atan2(uy, ux)) or (fx, fy, p.l_a_m)
+        cx, cy, rad = self._line_arc_disc(-ux, -uy)
         arc = (t_f, t_f + arc_s, cx, cy, 0.0, 0.0, rad, 0.0)
         if committed:
             return [(0.0, t_f, x, y, ux * v, uy * v, 0.0, 0.0), arc]
@@ -182,7 +186,7 @@ class FastPredictions:
         r_l = p.r_l_m
         dp = (ax * p.d_dp_m / d, ay * p.d_dp_m / d)
         fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
-        arc = self._arc_disc(fcp[0], fcp[1], math.atan2(-ay, -ax)) or (fcp[0], fcp[1], p.l_a_m)  # our final arc
+        arc = self._line_arc_disc(ax / d, ay / d)      # our final arc
         base = r_l + p.safety_distance_m + self._hyst_m + self._margin_m
         # a loop we begin before our DP is a right loop: its circle's centre R_l to the right of our path
         rx, ry = -ay / d * r_l, ax / d * r_l
