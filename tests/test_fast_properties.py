@@ -5,7 +5,7 @@ campaign does): no pair ever closer than the safety distance, every UAV on the c
 in the second test): the thresholds and the predictions must hold when a step jumps past a point."""
 import math
 
-from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, example, given, settings, strategies as st
 
 from companion.law.params import LawParams
 from sitl.generate import make_scenario, random_starts, satisfies_assumption1
@@ -39,6 +39,9 @@ def test_random_swarms_on_the_paper_airframe(seed, n, s, f):
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10**6), frac=st.floats(0.1, 0.6), r_o=st.floats(300.0, 2500.0),
        v_c=st.floats(8.0, 30.0), w=st.floats(0.06, 0.3), c=st.floats(1.5, 3.0), s=st.floats(3.0, 30.0))
+# found by CI (2026-12-20): UAV 8 steered (rule 8), reached its DP 0.2 rad off inbound, and its
+# clearance loop, tangent to that heading, cut 12 m inside the circle, 2.5 m from UAV 1 (s = 3 m)
+@example(seed=29664, frac=0.5, r_o=2418.0, v_c=8.0, w=0.11657447273044097, c=2.66796875, s=3.0)
 def test_random_swarms_with_random_airframes_and_circles(seed, frac, r_o, v_c, w, c, s):
     from hypothesis import assume
     from companion.scenario import clearance_n_max

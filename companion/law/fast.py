@@ -332,6 +332,13 @@ class FastLaw(FastPredictions, CoordinationLaw):
         super()._enter_ca(x, y, cause, blockers, reason)
         if fresh:
             self.m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
+            if cause == "clearance" and math.isfinite(self.m.line_phi):
+                # the Decision Point's loop is the circle tangent to the radial line there, whose inner
+                # edge is s outside the objective circle, whatever the heading: a cruise that rule 8
+                # steered can reach the DP still 0.2 rad off inbound, and the circle tangent to that
+                # heading cut 12 m inside the objective circle, 2.5 m from a UAV on it (s = 3 m)
+                m = self.m
+                m.loiter_cx, m.loiter_cy = right_loiter_centre(x, y, m.line_phi + math.pi, self.p.r_l_m)
 
     def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
         """The paper's yielding rule (its exemptions: :meth:`_exempt`); the peers followed are kept."""
