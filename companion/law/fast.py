@@ -110,9 +110,8 @@ class FastLaw(FastPredictions, CoordinationLaw):
         self._ahead: tuple[float, float, float] | None = None
         self._heard: Sequence[PeerState] = ()
         self._xy = (0.0, 0.0)
-        # rules 5 and 6: the disc on the final arc's chord, FCP to arrival point, for the line at angle 0
-        f_m, a_off = params.d_fcp_m, params.arrival_offset_rad
-        a_x, a_y = r_o * math.cos(a_off), r_o * math.sin(a_off)
+        # rules 5 and 6: the disc on the final arc's chord (FCP to arrival point) of the line at angle 0
+        f_m, a_x, a_y = params.d_fcp_m, r_o * math.cos(params.arrival_offset_rad), r_o * math.sin(params.arrival_offset_rad)
         self._arc0 = (0.5 * (f_m + a_x), 0.5 * a_y, 0.5 * math.hypot(f_m - a_x, a_y))
         reach = k.fast_traffic_reach
         self._traffic_r = None if reach <= 1.0 else reach * params.detection_range_m
@@ -333,12 +332,10 @@ class FastLaw(FastPredictions, CoordinationLaw):
         if fresh:
             self.m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
             if cause == "clearance" and math.isfinite(self.m.line_phi):
-                # the Decision Point's loop is the circle tangent to the radial line there, whose inner
-                # edge is s outside the objective circle, whatever the heading: a cruise that rule 8
-                # steered can reach the DP still 0.2 rad off inbound, and the circle tangent to that
-                # heading cut 12 m inside the objective circle, 2.5 m from a UAV on it (s = 3 m)
-                m = self.m
-                m.loiter_cx, m.loiter_cy = right_loiter_centre(x, y, m.line_phi + math.pi, self.p.r_l_m)
+                # the DP's loop is tangent to the radial line (its inner edge s outside the circle), not
+                # to the heading: a steered cruise came 0.2 rad off inbound, and cut 12 m inside (README 8)
+                self.m.loiter_cx, self.m.loiter_cy = right_loiter_centre(x, y, self.m.line_phi + math.pi,
+                                                                         self.p.r_l_m)
 
     def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
         """The paper's yielding rule (its exemptions: :meth:`_exempt`); the peers followed are kept."""
