@@ -429,24 +429,35 @@ def _case_166():
     return p, starts
 
 
+def _case_147():
+    """Campaign case 147 (3 UAVs): no speed on UAV 3's radial line meets a free slot at its DP."""
+    p = _campaign_params(10.63637808713675, 0.09016709397480074, 880.8121970985566, 1.842540662364909,
+                         12.468736123818953)
+    starts = [UavStart(1, 1006.2188197648401, 2412.3382200632386, 2.081255097960132),
+              UavStart(2, -1602.9749354632827, -1500.2862516013977, -0.1530293401438767),
+              UavStart(3, 1113.4597086149595, -2429.1487413665054, -1.2800473939453458)]
+    return p, starts
+
+
 def _off_inbound(x, y, th):
     return abs(math.remainder(th - math.atan2(-y, -x), 2 * math.pi))
 
 
 def test_a_cruise_with_no_free_slot_on_its_line_steers_for_one_only_where_no_deciding_peer_sees_it():
-    """Rule 8: UAV 2 of case 166 flies its cruise off inbound (the corridor turning with it) to meet a
+    """Rule 8: UAV 3 of case 147 flies its cruise off inbound (the corridor turning with it) to meet a
     free slot, and joins without a refusal; it steers only while every peer in detection range is on
     the circle or committed, and never nearer the centre than a loop's reach outside the Decision
-    Point."""
-    p, starts = _case_166()
+    Point. (Case 166, this test's swarm until rule 9, now joins without steering: rule 9 lets its
+    UAV 2 through at the DP behind a peer leaving the arrival point.)"""
+    p, starts = _case_147()
     dt = 0.02 / p.airframe.omega_max_radps
-    sc = make_scenario("case-166", p, starts, dt_s=dt, t_max_s=4000.0, settle_s=0.0)
+    sc = make_scenario("case-147", p, starts, dt_s=dt, t_max_s=4000.0, settle_s=0.0)
     res = simulate(sc, sample_s=dt)
     joins = {t.uav_id: t.t_s for t in res.transitions if t.mode == "ON_CIRCLE"}
-    assert set(joins) == {1, 2, 3, 4}
+    assert set(joins) == {1, 2, 3}
     assert res.violation_steps == 0 and res.bound_violations == 0
     assert not _loops(res)
-    assert max(joins.values()) < 300.0        # 399.7 s with a refusal at the DP before rule 8
+    assert max(joins.values()) / swarm_bound(sc).swarm_s < 1.2      # 195.0 s against a bound of 178.8 s
     by_t: dict[float, list] = {}
     for row in res.rows:
         by_t.setdefault(row[0], []).append(row)
@@ -457,7 +468,7 @@ def test_a_cruise_with_no_free_slot_on_its_line_steers_for_one_only_where_no_dec
         for (t, i, x, y, th, v, w, mode) in rows:
             if mode != "CRUISE" or _off_inbound(x, y, th) < 0.6:
                 continue
-            steered += i == 2
+            steered += i == 3
             assert math.hypot(x, y) > r_end - 2.0 * v * dt
             # the peers' positions of this tick are within a step of what the law saw
             for (_, j, xj, yj, _, _, _, mj) in rows:

@@ -1,5 +1,5 @@
 """The ``fast`` coordination strategy (issue 12): the paper's law, with its geometry and its safety
-gates kept, made faster by seven rules. Pure like :mod:`companion.law` (no I/O, no clock).
+gates kept, made faster by nine rules. Pure like :mod:`companion.law` (no I/O, no clock).
 
 ``CoordinationLaw(uav_id, params)`` returns a :class:`FastLaw` when ``coordination.strategy`` is
 ``fast``. The rules (README "The `fast` strategy" gives each and why it is safe):
@@ -28,6 +28,11 @@ gates kept, made faster by seven rules. Pure like :mod:`companion.law` (no I/O, 
    loiter circle through its pose once the corridor from that circle's Leave Point is free, the way
    is shorter and the circle passes rule 2's tests; it decides again at that Leave Point. At most
    once a loop.
+8. **Steer for a free slot.** Out of sight of every peer that takes corridor decisions, a cruise
+   no speed serves flies a fixed offset from inbound (a spiral) that meets a free slot.
+9. **Through behind a peer leaving the arrival point.** At the Decision Point, a peer on the circle
+   in the clearance arc that will surely be ``pass_gap`` ahead of the arrival point when we reach it
+   (it at its slowest, we at our fastest) does not refuse us.
 """
 from __future__ import annotations
 
@@ -35,9 +40,9 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from .geometry import (TWO_PI, corridor_segment, dist_point_segment, leave_point, right_loiter_centre,
-                       wrap_2pi, wrap_pi)
-from .fast_rules import FastPredictions
+from .geometry import (TWO_PI, corridor_segment, dist_point_segment, leave_point, left_leave_point,
+                       left_loiter_centre, right_loiter_centre, wrap_2pi, wrap_pi)
+from .fast_rules import FastPredictions, pass_gap
 from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
 from .state import NAN, Memory, visible
 from .params import LawParams
@@ -54,22 +59,6 @@ _FOLLOW_SPREAD_RAD = 0.6
 _FOLLOW_HEADING_RAD = 0.3
 #: rule 7's reason as it turns out of a loop (a transition within the loop, not a new one)
 TURN_OUT_REASON = "corridor free from the other circle: turning out of the loop"
-
-
-def left_leave_point(cx_m: float, cy_m: float, r_l_m: float) -> tuple[float, float] | None:
-    """Point of the counter-clockwise loiter circle about ``(cx, cy)`` where the velocity points at
-    the origin (the mirror of :func:`companion.geometry.leave_point`); None when the origin is on or
-    inside the circle."""
-    d = math.hypot(cx_m, cy_m)
-    if d <= r_l_m:
-        return None
-    a = math.atan2(-cy_m, -cx_m) - math.acos(r_l_m / d)
-    return cx_m + r_l_m * math.cos(a), cy_m + r_l_m * math.sin(a)
-
-
-def left_loiter_centre(x_m: float, y_m: float, theta_rad: float, r_l_m: float) -> tuple[float, float]:
-    """Centre of the counter-clockwise loiter circle through ``(x, y)`` with heading ``theta``."""
-    return x_m - r_l_m * math.sin(theta_rad), y_m + r_l_m * math.cos(theta_rad)
 
 
 @dataclass
@@ -119,6 +108,9 @@ class FastLaw(FastPredictions, CoordinationLaw):
         # rule 8 steers no nearer the centre than this: a loop begun there stays s and the hysteresis
         # outside the Decision Point, inside which the peers committed to their final approach fly
         self._r_steer_end_m = params.d_dp_m + k.dp_tolerance_m + 2.0 * params.r_l_m + s + k.block_hysteresis_m
+        # rule 9: the gap an on-circle peer in the clearance arc must surely have ahead of us on arrival
+        self._pass_need_m, self._pass_rad = pass_gap(params, self._v_arc)
+        self._through: list[int] = []          # the peers rule 9 let us pass behind at the last check
 
     # ------------------------------------------------------------------ main entry
 

@@ -21,8 +21,52 @@ _STEER_OFFSETS = tuple(d for k in range(1, _STEER_STEPS + 1) for d in (k * _STEE
                                                                         -k * _STEER_MAX_RAD / _STEER_STEPS))
 
 
+def pass_gap(params, v_arc_mps: float) -> tuple[float | None, float]:
+    """Rule 9's constants: ``(gap_m, arc_rad)``. ``gap_m`` is how far ahead of our arrival point an
+    on-circle peer must surely be when we arrive for the Decision Point to let us through though it
+    is in the clearance arc now: the larger of ``u* = R_l acos(1 - (s + h) / R_l)`` (the last ``u*``
+    of our final arc is within ``s + h`` outward of the circle's tangent at the arrival point) and
+    ``pi / 2 (s + h)`` (``sin x >= 2 x / pi`` keeps the along-tangent gap above ``s + h``); None when
+    ``s + h > R_l (1 - cos psi)``. ``arc_rad``: the arc's front such a peer may be in, from the DP."""
+    k = params.coordination
+    sh = params.safety_distance_m + k.block_hysteresis_m
+    r_l, w = params.r_l_m, k.design_wind_mps
+    v_peer = params.airframe.v_min_mps - w
+    if sh > r_l * (1.0 - math.cos(params.psi_rad)) or v_peer <= 0.0:
+        return None, 0.0
+    need = max(r_l * math.acos(1.0 - sh / r_l), 0.5 * math.pi * sh)
+    path = params.d_dp_m - params.d_fcp_m + params.l_a_m
+    return need, max(0.0, (v_peer * path / (v_arc_mps + w) - need) / params.circle.radius_m)
+
+
 class FastPredictions:
-    """Rules 3, 5 and 6 of the fast strategy (see companion/law/fast.py)."""
+    """Rules 3, 5, 6, 8 and 9 of the fast strategy (see companion/law/fast.py)."""
+
+    # ------------------------------------------------------------------ rule 9: through behind a peer
+
+    def occupying(self, alpha_arr: float, seen: list[PeerState]) -> list[int]:
+        """The Decision Point's clearance rule, the paper's arc, but a peer on the circle in it does
+        not refuse us when, at its slowest (``v_min`` less the design wind) and we at our fastest
+        (``v_arc`` plus that wind, or our speed now), it will be at least ``_pass_need_m`` ahead of
+        the arrival point when we reach it (README rule 9 gives why that keeps ``s``)."""
+        out = super().occupying(alpha_arr, seen)
+        need = self._pass_need_m
+        self._through = []
+        if not out or need is None:
+            return out
+        p = self.p
+        w = p.coordination.design_wind_mps
+        x, y = self._xy
+        path = max(0.0, math.hypot(x, y) - p.d_fcp_m) + p.l_a_m
+        reach = (p.airframe.v_min_mps - w) * path / max(self._v_arc + w, self._own_v) - need
+        r_o = p.circle.radius_m
+        through = {j.uav_id for j in seen if j.uav_id in out and j.mode is Mode.ON_CIRCLE
+                   and wrap_2pi(alpha_arr - math.atan2(j.y_m, j.x_m)) * r_o <= reach}
+        self._through = sorted(through)
+        return [i for i in out if i not in through]
+
+    def _passing_note(self) -> str:
+        return f" (rule 9: passing behind {', '.join(map(str, self._through))})" if self._through else ""
 
     # ------------------------------------------------------------------ rule 5: predicted passing
 
@@ -203,8 +247,8 @@ class FastPredictions:
 
     # ------------------------------------------------------------------ rule 3: speed for a free slot
 
-    def _traffic(self) -> list[tuple[float, float]]:
-        """Where every peer in view counts on the circle: ``(angle now, from when)`` pairs, the angle
+    def _traffic(self) -> list[tuple[float, float, bool]]:
+        """Where every peer in view counts on the circle: ``(angle now, from when, on the circle)``, the angle
         moving at omega_c; ``from when`` (s from now) is 0 for a peer on the circle or committed (its
         polar angle or slot), and for a peer cruising in, the time it reaches its own Decision Point
         (its slot as it would get it at its speed now). The peers in detection range (the paper's
@@ -221,25 +265,29 @@ class FastPredictions:
                 continue
             b = circle_angle(j)
             if b is not None:
-                out.append((b, 0.0))
+                out.append((b, 0.0, j.mode is Mode.ON_CIRCLE))
             elif j.mode is Mode.CRUISE and math.isfinite(j.v_mps) and j.v_mps > 0.0:
                 d = math.hypot(j.x_m, j.y_m)
                 t_arr = (max(0.0, d - p.d_fcp_m)) / j.v_mps + p.l_a_m / self._v_arc
                 out.append((math.atan2(j.y_m, j.x_m) + p.arrival_offset_rad - w_c * t_arr,
-                            max(0.0, d - p.d_dp_m) / j.v_mps))
+                            max(0.0, d - p.d_dp_m) / j.v_mps, False))
         return out
 
-    def _slot_free_after(self, traffic: list[tuple[float, float]], t_go_s: float, alpha_arr: float,
+    def _slot_free_after(self, traffic: list[tuple[float, float, bool]], t_go_s: float, alpha_arr: float,
                          t_fa_s: float) -> bool:
         """Will the clearance rule be free ``t_go_s`` from now (peers on the circle and committed slots
-        moving at omega_c), and the guard ahead of the arrival point free ``t_fa_s`` later?"""
+        moving at omega_c), and the guard ahead of the arrival point free ``t_fa_s`` later? A peer on
+        the circle that rule 9 will let us pass behind (its arc less the prediction's pad) is free."""
         w_c = self.p.omega_circle_radps
         arc = self._predict_rad
         ahead = self._ahead_rad
-        for b, t_from in traffic:
+        front = self._pass_rad - self._pad_rad
+        for b, t_from, on in traffic:
             if t_go_s < t_from:
                 continue
             bj = b + w_c * t_go_s
+            if on and front > 0.0 and in_arc_behind(bj, alpha_arr, front):
+                continue
             if in_arc_behind(bj, alpha_arr + self._pad_rad, arc) or in_arc_behind(alpha_arr, bj + w_c * t_fa_s, ahead):
                 return False
         return True
@@ -248,7 +296,7 @@ class FastPredictions:
         """The speeds rule 3 tries, from ``hi`` down to ``lo``."""
         return (hi - (hi - lo) * i / (_SPEED_STEPS - 1) for i in range(_SPEED_STEPS))
 
-    def _fastest_free(self, traffic: list[tuple[float, float]], dist_m: float, hi: float, lo: float) -> float | None:
+    def _fastest_free(self, traffic: list[tuple[float, float, bool]], dist_m: float, hi: float, lo: float) -> float | None:
         """The fastest speed in [lo, hi] reaching the Decision Point (``dist_m`` away) as a free slot
         passes; None when none does."""
         alpha_arr = self.m.line_phi + self.p.arrival_offset_rad
@@ -258,14 +306,16 @@ class FastPredictions:
                 return cand
         return None
 
-    def _surely_refused(self, traffic: list[tuple[float, float]], dist_m: float, hi: float, lo: float) -> bool:
+    def _surely_refused(self, traffic: list[tuple[float, float, bool]], dist_m: float, hi: float, lo: float) -> bool:
         """Will the Decision Point's clearance rule itself (its arc, not widened) refuse us ``dist_m``
         on at every speed in [lo, hi], for the peers already on the circle or committed?"""
         w_c = self.p.omega_circle_radps
         arc = self.p.clearance_rad
         alpha_arr = self.m.line_phi + self.p.arrival_offset_rad
-        slots = [b for b, t_from in traffic if t_from == 0.0]
-        return all(any(in_arc_behind(b + w_c * dist_m / cand, alpha_arr, arc) for b in slots)
+        front = self._pass_rad
+        slots = [(b, on and front > 0.0) for b, t_from, on in traffic if t_from == 0.0]
+        return all(any(in_arc_behind(b + w_c * dist_m / cand, alpha_arr, arc)
+                       and not (on and in_arc_behind(b + w_c * dist_m / cand, alpha_arr, front)) for b, on in slots)
                    for cand in self._speeds(hi, lo))
 
     def _cruise_plan(self, x: float, y: float) -> tuple[float, float]:
@@ -301,7 +351,7 @@ class FastPredictions:
                 return False
         return True
 
-    def _steer_plan(self, x: float, y: float, traffic: list[tuple[float, float]]) -> tuple[float, float] | None:
+    def _steer_plan(self, x: float, y: float, traffic: list[tuple[float, float, bool]]) -> tuple[float, float] | None:
         """Rule 8: ``(heading offset rad, speed)`` reaching the Decision Point soonest as a free slot
         passes, flying at a fixed offset from inbound (a spiral: the polar angle moves by ``-tan(delta)
         ln(r0 / r1)`` from radius r0 to r1) until ``_r_steer_end_m``, then straight in; None when none

@@ -284,7 +284,7 @@ class CoordinationLaw(CircleFlight):
             remaining = max(0.0, dist - self.p.d_fcp_m) + self.p.l_a_m
             m.slot_t0 = t_s + remaining / self._arc_v
             m.slot_alpha0 = alpha_arr
-            m.reason = f"decision point: clearance free, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
+            m.reason = f"decision point: clearance free{self._passing_note()}, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
             return
         if m.mode is not _CRUISE:
             if not math.isfinite(m.line_phi):   # from the Leave Point; after a loop keep the line
@@ -343,6 +343,10 @@ class CoordinationLaw(CircleFlight):
     def _exempt(self, ax: float, ay: float, j: PeerState) -> bool:
         """A peer near our corridor that does not block anyway (the paper's rule: none; fast's rules 4-6)."""
         return False
+
+    def _passing_note(self) -> str:
+        """What the last clearance check let through that the paper's arc held (the paper: nothing)."""
+        return ""
 
     def occupying(self, alpha_arr: float, seen: Sequence[PeerState]) -> list[int]:
         """Ids of the peers in the clearance arc ``[alpha_arr - (c l_a + s)/R_o, alpha_arr]``.

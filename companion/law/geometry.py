@@ -121,3 +121,19 @@ def assumption1_square(x_m: float, y_m: float, theta_rad: float, r_l_m: float) -
     lp = leave_point(cx, cy, r_l_m)
     ang = math.atan2(cy, cx) if lp is None else math.atan2(lp[1], lp[0])
     return (cx, cy), ang
+
+
+def left_leave_point(cx_m: float, cy_m: float, r_l_m: float) -> tuple[float, float] | None:
+    """Point of the counter-clockwise loiter circle about ``(cx, cy)`` where the velocity points at
+    the origin (the mirror of :func:`leave_point`); None when the origin is on or
+    inside the circle."""
+    d = math.hypot(cx_m, cy_m)
+    if d <= r_l_m:
+        return None
+    a = math.atan2(-cy_m, -cx_m) - math.acos(r_l_m / d)
+    return cx_m + r_l_m * math.cos(a), cy_m + r_l_m * math.sin(a)
+
+
+def left_loiter_centre(x_m: float, y_m: float, theta_rad: float, r_l_m: float) -> tuple[float, float]:
+    """Centre of the counter-clockwise loiter circle through ``(x, y)`` with heading ``theta``."""
+    return x_m - r_l_m * math.sin(theta_rad), y_m + r_l_m * math.cos(theta_rad)
