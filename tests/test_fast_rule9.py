@@ -150,3 +150,26 @@ def test_a_campaign_swarm_that_looped_joins_behind_the_peer_rule_9_lets_it_pass(
     assert [t.uav_id for t in passes] == [1]
     assert not [t for t in res.transitions if t.mode == "COLLISION_AVOIDANCE" and t.uav_id == 1]
     assert max(joins.values()) / swarm_bound(sc).swarm_s < 1.3
+
+
+def test_a_clearance_loop_at_the_decision_point_keeps_s_and_the_hysteresis_from_the_circle():
+    """A fresh clearance loop at the DP is tangent to the radial line with its inner edge ``s +
+    hysteresis`` outside the circle, wherever on the line the refusal came (at ``s`` only, a UAV on
+    the circle passed 2.68 m from such a loop with ``s`` = 3 m: ``tools/nmax.py --strategy fast
+    --perturbed 3``, N = 31, seed 1)."""
+    for p in (_params(), CASES[1], CASES[3]):
+        law = CoordinationLaw(2, p)
+        r_o = p.circle.radius_m
+        behind = 0.5 * (law._pass_rad * r_o + p.clearance_rad * r_o)
+        b = p.arrival_offset_rad - behind / r_o
+        peer = PeerState(1, r_o * math.cos(b), r_o * math.sin(b), b + math.pi / 2, Mode.ON_CIRCLE, 0.0, 0.0,
+                         float("nan"), p.airframe.v_c_mps)
+        for d in (p.d_dp_m + 1.0, p.d_dp_m - 2.0):        # refused on the line, or a little inside the DP
+            law = CoordinationLaw(2, p)
+            law.update(OwnState(d + 300.0, 0.0, math.pi, p.airframe.v_c_mps), [], 0.0)
+            law.m.mode, law.m.line_phi, law.m.turn_chosen = Mode.CRUISE, 0.0, True
+            c = law.update(OwnState(d, 0.0, math.pi, p.airframe.v_c_mps), [peer], 0.1)
+            assert c.mode == Mode.COLLISION_AVOIDANCE
+            inner = math.hypot(law.m.loiter_cx, law.m.loiter_cy) - p.r_l_m
+            assert inner >= r_o + p.safety_distance_m + p.coordination.block_hysteresis_m - 1e-6
+            assert abs(law.m.loiter_cy - p.r_l_m) < 1e-6     # tangent to the line, on its right (heading west)
