@@ -50,7 +50,8 @@ def _decision(p, behind_m):
 
 def test_a_peer_leaving_the_arrival_point_lets_fast_through_and_one_further_back_does_not():
     p = _params()
-    need, front_rad = pass_gap(p, CoordinationLaw(2, p)._v_arc)
+    law = CoordinationLaw(2, p)
+    need, front_rad = pass_gap(p, law._v_arc, law._d_dp_m)
     front_m = front_rad * p.circle.radius_m
     arc_m = p.clearance_rad * p.circle.radius_m
     assert need is not None and 0.0 < front_m < arc_m
@@ -66,10 +67,10 @@ def test_a_peer_leaving_the_arrival_point_lets_fast_through_and_one_further_back
 def test_no_passage_where_the_whole_final_arc_is_within_s_of_the_tangent_or_the_wind_eats_v_min():
     p = _campaign(8.0, 0.3, 400.0, 2.0, 30.0)          # R_l 33 m: R_l (1 - cos psi) < s + hysteresis
     assert p.safety_distance_m + p.coordination.block_hysteresis_m > p.r_l_m * (1.0 - math.cos(p.psi_rad))
-    assert pass_gap(p, p.airframe.v_c_mps) == (None, 0.0)
+    assert pass_gap(p, p.airframe.v_c_mps, p.d_dp_m) == (None, 0.0)
     assert _decision(p, 1.0).mode == Mode.COLLISION_AVOIDANCE
     windy = _campaign(10.0, 0.1, 1000.0, 2.0, 5.0, wind=8.0)  # v_min - wind = 0
-    assert pass_gap(windy, windy.airframe.v_c_mps)[0] is None
+    assert pass_gap(windy, windy.airframe.v_c_mps, windy.d_dp_m)[0] is None
 
 
 def _min_distance(p, v_arc, need, v_us, v_peer, extra_m=0.0):
@@ -77,19 +78,20 @@ def _min_distance(p, v_arc, need, v_us, v_peer, extra_m=0.0):
     circle at ``v_peer`` that starts as far behind the arrival point as rule 9 allows (gap ``need`` at
     the worst speeds), less ``extra_m``; their smallest distance until we arrive."""
     r_o, r_l, w = p.circle.radius_m, p.r_l_m, p.coordination.design_wind_mps
-    path = p.d_dp_m - p.d_fcp_m + p.l_a_m
+    d_dp = CoordinationLaw(2, p)._d_dp_m          # fast's Decision Point
+    path = d_dp - p.d_fcp_m + p.l_a_m
     behind = (p.airframe.v_min_mps - w) * path / (v_arc + w) - need + extra_m
     alpha = p.arrival_offset_rad
     cx, cy = p.d_fcp_m, r_l                      # the final turn's centre (heading west at the FCP)
     a0 = -math.pi / 2                            # the FCP seen from it
-    straight = p.d_dp_m - p.d_fcp_m
+    straight = d_dp - p.d_fcp_m
     t_end = path / v_us
     best = math.inf
     for i in range(4001):
         t = t_end * i / 4000
         u = v_us * t                             # path flown
         if u <= straight:
-            qx, qy = p.d_dp_m - u, 0.0
+            qx, qy = d_dp - u, 0.0
         else:
             a = a0 - (u - straight) / r_l        # clockwise about the centre
             qx, qy = cx + r_l * math.cos(a), cy + r_l * math.sin(a)
@@ -109,7 +111,7 @@ def test_the_gap_rule_9_wants_keeps_s_and_the_hysteresis_at_the_worst_speeds(p):
     airframe's bounds with the design wind either way): never nearer than ``s + hysteresis``."""
     law = CoordinationLaw(2, p)
     v_arc, w = law._v_arc, p.coordination.design_wind_mps
-    need, _ = pass_gap(p, v_arc)
+    need, _ = pass_gap(p, v_arc, law._d_dp_m)
     sh = p.safety_distance_m + p.coordination.block_hysteresis_m
     a = p.airframe
     ours = (v_arc + w, a.v_min_mps - w, 0.5 * (v_arc + a.v_min_mps))
@@ -124,9 +126,10 @@ def test_a_start_further_back_than_rule_9_allows_comes_nearer_than_s():
     """The same flight, the peer starting so far back that the worst speeds leave a gap of only
     ``s`` on arrival: nearer than ``s + hysteresis``, so the test above can fail."""
     p = _params()
-    v_arc = CoordinationLaw(2, p)._v_arc
+    law = CoordinationLaw(2, p)
+    v_arc = law._v_arc
     sh = p.safety_distance_m + p.coordination.block_hysteresis_m
-    need, _ = pass_gap(p, v_arc)
+    need, _ = pass_gap(p, v_arc, law._d_dp_m)
     extra = need - p.safety_distance_m
     assert _min_distance(p, v_arc, need, v_arc, p.airframe.v_min_mps, extra) < sh
 
@@ -164,7 +167,7 @@ def test_a_clearance_loop_at_the_decision_point_keeps_s_and_the_hysteresis_from_
         b = p.arrival_offset_rad - behind / r_o
         peer = PeerState(1, r_o * math.cos(b), r_o * math.sin(b), b + math.pi / 2, Mode.ON_CIRCLE, 0.0, 0.0,
                          float("nan"), p.airframe.v_c_mps)
-        for d in (p.d_dp_m + 1.0, p.d_dp_m - 2.0):        # refused on the line, or a little inside the DP
+        for d in (law._d_dp_m + 1.0, law._d_dp_m - 2.0, p.d_dp_m):   # refused at the DP, a little inside it, at the paper's
             law = CoordinationLaw(2, p)
             law.update(OwnState(d + 300.0, 0.0, math.pi, p.airframe.v_c_mps), [], 0.0)
             law.m.mode, law.m.line_phi, law.m.turn_chosen = Mode.CRUISE, 0.0, True

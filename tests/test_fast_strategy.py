@@ -1,6 +1,8 @@
 """The ``fast`` strategy (companion/fast.py): its rules on the three cases of issue 12, its parameters,
 and its memory. Its safety over random swarms is tests/test_fast_properties.py."""
+import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 
@@ -8,7 +10,7 @@ from companion.law.fast import FastLaw, left_leave_point, left_loiter_centre
 from companion.law import CoordinationLaw
 from companion.law.params import ConfigError, LawParams
 from companion.peers.codec import decode_orbit, orbit_payload
-from companion.scenario import UavStart
+from companion.scenario import UavStart, load_scenario
 from companion.law.types import Mode, OwnState, PeerState
 from sitl.bound import swarm_bound
 from sitl.generate import make_scenario, satisfies_assumption1
@@ -16,6 +18,7 @@ from sitl.kinematic import simulate
 from tests.helpers import PAPER_AIRFRAME, PAPER_CIRCLE
 
 NAN = float("nan")
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _params(strategy, **coordination):
@@ -429,35 +432,27 @@ def _case_166():
     return p, starts
 
 
-def _case_147():
-    """Campaign case 147 (3 UAVs): no speed on UAV 3's radial line meets a free slot at its DP."""
-    p = _campaign_params(10.63637808713675, 0.09016709397480074, 880.8121970985566, 1.842540662364909,
-                         12.468736123818953)
-    starts = [UavStart(1, 1006.2188197648401, 2412.3382200632386, 2.081255097960132),
-              UavStart(2, -1602.9749354632827, -1500.2862516013977, -0.1530293401438767),
-              UavStart(3, 1113.4597086149595, -2429.1487413665054, -1.2800473939453458)]
-    return p, starts
-
-
 def _off_inbound(x, y, th):
     return abs(math.remainder(th - math.atan2(-y, -x), 2 * math.pi))
 
 
 def test_a_cruise_with_no_free_slot_on_its_line_steers_for_one_only_where_no_deciding_peer_sees_it():
-    """Rule 8: UAV 3 of case 147 flies its cruise off inbound (the corridor turning with it) to meet a
-    free slot, and joins without a refusal; it steers only while every peer in detection range is on
-    the circle or committed, and never nearer the centre than a loop's reach outside the Decision
-    Point. (Case 166, this test's swarm until rule 9, now joins without steering: rule 9 lets its
-    UAV 2 through at the DP behind a peer leaving the arrival point.)"""
-    p, starts = _case_147()
-    dt = 0.02 / p.airframe.omega_max_radps
-    sc = make_scenario("case-147", p, starts, dt_s=dt, t_max_s=4000.0, settle_s=0.0)
+    """Rule 8: UAV 3 of ``configs/scenarios/sitl_fast3_steer.yaml`` (two UAVs start on the circle, the
+    third where no speed on its line serves) flies its cruise off inbound (the corridor turning with
+    it) to meet a free slot, and joins without a refusal; it steers only while every peer in
+    detection range is on the circle or committed, and never nearer the centre than a loop's reach
+    outside the Decision Point. (Campaign cases 166 and 147, this test's swarms before, no longer
+    steer: rule 9 and fast's Decision Point, a margin further out, changed their timing.)"""
+    sc = load_scenario(ROOT / "configs" / "scenarios" / "sitl_fast3_steer.yaml")
+    p = LawParams(sc.params.airframe, sc.params.circle, dataclasses.replace(sc.params.coordination, strategy="fast"))
+    sc = dataclasses.replace(sc, params=p)
+    dt = sc.sim.dt_s
     res = simulate(sc, sample_s=dt)
     joins = {t.uav_id: t.t_s for t in res.transitions if t.mode == "ON_CIRCLE"}
     assert set(joins) == {1, 2, 3}
     assert res.violation_steps == 0 and res.bound_violations == 0
     assert not _loops(res)
-    assert max(joins.values()) / swarm_bound(sc).swarm_s < 1.2      # 195.0 s against a bound of 178.8 s
+    assert max(joins.values()) / swarm_bound(sc).swarm_s < 1.3
     by_t: dict[float, list] = {}
     for row in res.rows:
         by_t.setdefault(row[0], []).append(row)

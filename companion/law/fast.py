@@ -105,13 +105,14 @@ class FastLaw(FastPredictions, CoordinationLaw):
         reach = k.fast_traffic_reach
         self._traffic_r = None if reach <= 1.0 else reach * params.detection_range_m
         self._loop_s = TWO_PI * params.r_l_m / self._v_arc
+        # the Decision Point where a loop begun keeps s and the hysteresis from the circle (the paper's: s;
+        # a UAV on the circle passed 2.68 m from such a loop, s = 3 m: tools/nmax.py --perturbed 3, N = 31)
+        self._d_dp_m = math.sqrt((r_o + params.r_l_m + s + k.block_hysteresis_m) ** 2 - params.r_l_m ** 2)
         # rule 8 steers no nearer the centre than this: a loop begun there stays s and the hysteresis
         # outside the Decision Point, inside which the peers committed to their final approach fly
-        # a clearance loop at the DP is tangent to the radial line no nearer the centre than this
-        self._loop_dp_m = math.sqrt((r_o + params.r_l_m + s + k.block_hysteresis_m) ** 2 - params.r_l_m ** 2)
-        self._r_steer_end_m = params.d_dp_m + k.dp_tolerance_m + 2.0 * params.r_l_m + s + k.block_hysteresis_m
+        self._r_steer_end_m = self._d_dp_m + k.dp_tolerance_m + 2.0 * params.r_l_m + s + k.block_hysteresis_m
         # rule 9: the gap an on-circle peer in the clearance arc must surely have ahead of us on arrival
-        self._pass_need_m, self._pass_rad = pass_gap(params, self._v_arc)
+        self._pass_need_m, self._pass_rad = pass_gap(params, self._v_arc, self._d_dp_m)
         self._through: list[int] = []          # the peers rule 9 let us pass behind at the last check
 
     # ------------------------------------------------------------------ main entry
@@ -327,11 +328,10 @@ class FastLaw(FastPredictions, CoordinationLaw):
             self.m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
             if cause == "clearance" and math.isfinite(self.m.line_phi):
                 # the DP's loop is tangent to the radial line, not to the heading (a steered cruise came
-                # 0.2 rad off inbound and cut 12 m inside: README 8), and its inner edge s and the
-                # hysteresis outside the circle, not s only (a UAV on the circle passed 2.68 m from such
-                # a loop, s = 3 m: the ring of 31 UAVs, tools/nmax.py --perturbed, seed 1)
+                # 0.2 rad off inbound and cut 12 m inside: README 8), and no nearer than the DP, whose
+                # loop keeps s and the hysteresis from the circle, should the refusal come inside it
                 ph = self.m.line_phi
-                d = max(x * math.cos(ph) + y * math.sin(ph), self._loop_dp_m)
+                d = max(x * math.cos(ph) + y * math.sin(ph), self._d_dp_m)
                 self.m.loiter_cx, self.m.loiter_cy = right_loiter_centre(d * math.cos(ph), d * math.sin(ph),
                                                                          ph + math.pi, self.p.r_l_m)
 

@@ -21,7 +21,7 @@ _STEER_OFFSETS = tuple(d for k in range(1, _STEER_STEPS + 1) for d in (k * _STEE
                                                                         -k * _STEER_MAX_RAD / _STEER_STEPS))
 
 
-def pass_gap(params, v_arc_mps: float) -> tuple[float | None, float]:
+def pass_gap(params, v_arc_mps: float, d_dp_m: float) -> tuple[float | None, float]:
     """Rule 9's constants: ``(gap_m, arc_rad)``. ``gap_m`` is how far ahead of our arrival point an
     on-circle peer must surely be when we arrive for the Decision Point to let us through though it
     is in the clearance arc now: the larger of ``u* = R_l acos(1 - (s + h) / R_l)`` (the last ``u*``
@@ -35,7 +35,7 @@ def pass_gap(params, v_arc_mps: float) -> tuple[float | None, float]:
     if sh > r_l * (1.0 - math.cos(params.psi_rad)) or v_peer <= 0.0:
         return None, 0.0
     need = max(r_l * math.acos(1.0 - sh / r_l), 0.5 * math.pi * sh)
-    path = params.d_dp_m - params.d_fcp_m + params.l_a_m
+    path = d_dp_m - params.d_fcp_m + params.l_a_m
     return need, max(0.0, (v_peer * path / (v_arc_mps + w) - need) / params.circle.radius_m)
 
 
@@ -118,7 +118,7 @@ class FastPredictions:
         arc = (t_f, t_f + arc_s, cx, cy, 0.0, 0.0, rad, 0.0)
         if committed:
             return [(0.0, t_f, x, y, ux * v, uy * v, 0.0, 0.0), arc]
-        t_dp = max(0.0, d - p.d_dp_m) / v
+        t_dp = max(0.0, d - self._d_dp_m) / v
         return [(0.0, t_dp, x, y, ux * v, uy * v, 0.0, 2.0 * p.r_l_m),
                 (t_dp, t_f, x + ux * v * t_dp, y + uy * v * t_dp, ux * v, uy * v, 0.0, 0.0), arc]
 
@@ -225,10 +225,10 @@ class FastPredictions:
             return False       # at its anchor (or flying out before its loiter): no circle to read
         p = self.p
         d = math.hypot(ax, ay)
-        if d <= p.d_dp_m:
+        if d <= self._d_dp_m:
             return False
         r_l = p.r_l_m
-        dp = (ax * p.d_dp_m / d, ay * p.d_dp_m / d)
+        dp = (ax * self._d_dp_m / d, ay * self._d_dp_m / d)
         fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
         arc = self._line_arc_disc(ax / d, ay / d)      # our final arc
         base = r_l + p.safety_distance_m + self._hyst_m + self._margin_m
@@ -270,7 +270,7 @@ class FastPredictions:
                 d = math.hypot(j.x_m, j.y_m)
                 t_arr = (max(0.0, d - p.d_fcp_m)) / j.v_mps + p.l_a_m / self._v_arc
                 out.append((math.atan2(j.y_m, j.x_m) + p.arrival_offset_rad - w_c * t_arr,
-                            max(0.0, d - p.d_dp_m) / j.v_mps, False))
+                            max(0.0, d - self._d_dp_m) / j.v_mps, False))
         return out
 
     def _slot_free_after(self, traffic: list[tuple[float, float, bool]], t_go_s: float, alpha_arr: float,
@@ -300,7 +300,7 @@ class FastPredictions:
         """The fastest speed in [lo, hi] reaching the Decision Point (``dist_m`` away) as a free slot
         passes; None when none does."""
         alpha_arr = self.m.line_phi + self.p.arrival_offset_rad
-        t_fa = (self.p.d_dp_m - self.p.d_fcp_m + self.p.l_a_m) / self._v_arc
+        t_fa = (self._d_dp_m - self.p.d_fcp_m + self.p.l_a_m) / self._v_arc
         for cand in self._speeds(hi, lo):
             if self._slot_free_after(traffic, dist_m / cand, alpha_arr, t_fa):
                 return cand
@@ -321,7 +321,7 @@ class FastPredictions:
     def _cruise_plan(self, x: float, y: float) -> tuple[float, float]:
         """``(speed, heading offset from inbound)`` in cruise: rule 3's speed on our radial line (offset
         0); when no speed there meets a free slot, rule 8's plan."""
-        d_go = math.hypot(x, y) - self.p.d_dp_m - self.p.coordination.dp_tolerance_m
+        d_go = math.hypot(x, y) - self._d_dp_m - self.p.coordination.dp_tolerance_m
         v = self._v_max
         delta = 0.0
         if d_go > 0.0 and math.isfinite(self.m.line_phi):
@@ -361,10 +361,10 @@ class FastPredictions:
         r_end = self._r_steer_end_m
         if r0 <= r_end:
             return None
-        r_dp = p.d_dp_m + p.coordination.dp_tolerance_m
+        r_dp = self._d_dp_m + p.coordination.dp_tolerance_m
         phi0 = math.atan2(y, x)
         log_r = math.log(r0 / r_end)
-        t_fa = (p.d_dp_m - p.d_fcp_m + p.l_a_m) / self._v_arc
+        t_fa = (self._d_dp_m - p.d_fcp_m + p.l_a_m) / self._v_arc
         best: tuple[float, float, float] | None = None
         for delta in _STEER_OFFSETS:
             alpha_arr = phi0 - math.tan(delta) * log_r + p.arrival_offset_rad

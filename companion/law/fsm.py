@@ -71,6 +71,7 @@ class CoordinationLaw(CircleFlight):
         self._w_nom = params.omega_nom_radps  # the rate loiters and the final arc are planned at
         self._block_m = 4.0 * params.r_l_m + params.safety_distance_m
         self._hyst_m = k.block_hysteresis_m
+        self._d_dp_m = params.d_dp_m          # the Decision Point's distance (fast's: a margin further out)
         self._own_v = self._v_c
         self._arc_v = self._v_c               # the final approach's speed (the fast strategy's is higher)
         self._peers: Sequence[PeerState] = ()
@@ -268,7 +269,7 @@ class CoordinationLaw(CircleFlight):
                            f"{why + ': ' if why else ''}corridor blocked by {', '.join(map(str, blockers))}")
             return
         dist = math.hypot(x, y)
-        if at_dp or dist - m.lead_m <= self.p.d_dp_m + self.p.coordination.dp_tolerance_m:
+        if at_dp or dist - m.lead_m <= self._d_dp_m + self.p.coordination.dp_tolerance_m:
             phi = m.line_phi if math.isfinite(m.line_phi) else math.atan2(y, x)
             alpha_arr = phi + self.p.arrival_offset_rad
             occupied = self.occupying(alpha_arr, seen)
