@@ -8,6 +8,7 @@ from typing import Iterator
 
 from .state import circle_angle, visible
 from .geometry import TWO_PI, dist_point_segment, in_arc_behind, wrap_2pi
+from .params import LawParams
 from .types import Mode, PeerState
 
 #: speeds tried by the slot prediction, from the fastest down
@@ -21,13 +22,12 @@ _STEER_OFFSETS = tuple(d for k in range(1, _STEER_STEPS + 1) for d in (k * _STEE
                                                                         -k * _STEER_MAX_RAD / _STEER_STEPS))
 
 
-def pass_gap(params, v_arc_mps: float, d_dp_m: float) -> tuple[float | None, float]:
+def pass_gap(params: LawParams, v_arc_mps: float, d_dp_m: float) -> tuple[float | None, float]:
     """Rule 9's constants: ``(gap_m, arc_rad)``. ``gap_m`` is how far ahead of our arrival point an
     on-circle peer must surely be when we arrive for the Decision Point to let us through though it
     is in the clearance arc now: the larger of ``u* = R_l acos(1 - (s + h) / R_l)`` (the last ``u*``
     of our final arc is within ``s + h`` outward of the circle's tangent at the arrival point) and
-    ``pi / 2 (s + h)`` (``sin x >= 2 x / pi`` keeps the along-tangent gap above ``s + h``); None when
-    ``s + h > R_l (1 - cos psi)``. ``arc_rad``: the arc's front such a peer may be in, from the DP."""
+    ``pi / 2 (s + h)`` (README rule 9); None when ``s + h > R_l (1 - cos psi)``. ``arc_rad``: that front."""
     k = params.coordination
     sh = params.safety_distance_m + k.block_hysteresis_m
     r_l, w = params.r_l_m, k.design_wind_mps
@@ -314,9 +314,9 @@ class FastPredictions:
         alpha_arr = self.m.line_phi + self.p.arrival_offset_rad
         front = self._pass_rad
         slots = [(b, on and front > 0.0) for b, t_from, on in traffic if t_from == 0.0]
-        return all(any(in_arc_behind(b + w_c * dist_m / cand, alpha_arr, arc)
-                       and not (on and in_arc_behind(b + w_c * dist_m / cand, alpha_arr, front)) for b, on in slots)
-                   for cand in self._speeds(hi, lo))
+        def refuses(bj: float, passable: bool) -> bool:    # noqa: E306  (rule 9: a peer in the front passes)
+            return in_arc_behind(bj, alpha_arr, arc) and not (passable and in_arc_behind(bj, alpha_arr, front))
+        return all(any(refuses(b + w_c * dist_m / cand, on) for b, on in slots) for cand in self._speeds(hi, lo))
 
     def _cruise_plan(self, x: float, y: float) -> tuple[float, float]:
         """``(speed, heading offset from inbound)`` in cruise: rule 3's speed on our radial line (offset
