@@ -1,4 +1,4 @@
-"""Rule 9 of the ``fast`` strategy (companion/law/fast_rules.py ``pass_gap``, ``occupying``): at the
+"""Rule 9 of the ``fast`` strategy (companion/law/fast_arrival.py ``pass_gap``, ``occupying``): at the
 Decision Point, a peer on the circle in the clearance arc that will surely be ``gap`` ahead of the
 arrival point when we reach it does not refuse us. README "The `fast` strategy", rule 9, gives why
 that keeps ``s``; the geometry test below flies that argument's worst cases."""
@@ -7,7 +7,7 @@ import math
 import pytest
 
 from companion.law import CoordinationLaw
-from companion.law.fast_rules import pass_gap
+from companion.law.fast_arrival import pass_gap
 from companion.law.params import LawParams
 from companion.law.types import Mode, OwnState, PeerState
 from companion.scenario import UavStart
@@ -59,7 +59,9 @@ def test_a_peer_leaving_the_arrival_point_lets_fast_through_and_one_further_back
         c = _decision(p, behind)
         assert c.mode == Mode.FINAL_APPROACH and "rule 9: passing behind 1" in c.reason
         assert _decision(_params("paper"), behind).mode == Mode.COLLISION_AVOIDANCE
-    for behind in (front_m + 15.0, 0.5 * (front_m + arc_m), arc_m - 5.0):
+    back_m = min(law._back_rad * p.circle.radius_m, arc_m)      # rule 10 lets the arc's rear through
+    assert back_m > front_m + 30.0
+    for behind in (front_m + 15.0, 0.5 * (front_m + back_m), back_m - 15.0):
         c = _decision(p, behind)
         assert c.mode == Mode.COLLISION_AVOIDANCE and "clearance blocked by 1" in c.reason
 
@@ -163,7 +165,7 @@ def test_a_clearance_loop_at_the_decision_point_keeps_s_and_the_hysteresis_from_
     for p in (_params(), CASES[1], CASES[3]):
         law = CoordinationLaw(2, p)
         r_o = p.circle.radius_m
-        behind = 0.5 * (law._pass_rad * r_o + p.clearance_rad * r_o)
+        behind = 0.5 * (law._pass_rad + min(law._back_rad, p.clearance_rad)) * r_o   # refused: rules 9, 10 don't pass it
         b = p.arrival_offset_rad - behind / r_o
         peer = PeerState(1, r_o * math.cos(b), r_o * math.sin(b), b + math.pi / 2, Mode.ON_CIRCLE, 0.0, 0.0,
                          float("nan"), p.airframe.v_c_mps)

@@ -1,5 +1,5 @@
 """The ``fast`` coordination strategy (issue 12): the paper's law, with its geometry and its safety
-gates kept, made faster by nine rules. Pure like :mod:`companion.law` (no I/O, no clock).
+gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no clock).
 
 ``CoordinationLaw(uav_id, params)`` returns a :class:`FastLaw` when ``coordination.strategy`` is
 ``fast``. The rules (README "The `fast` strategy" gives each and why it is safe):
@@ -33,6 +33,9 @@ gates kept, made faster by nine rules. Pure like :mod:`companion.law` (no I/O, n
 9. **Through behind a peer leaving the arrival point.** At the Decision Point, a peer on the circle
    in the clearance arc that will surely be ``pass_gap`` ahead of the arrival point when we reach it
    (it at its slowest, we at our fastest) does not refuse us.
+10. **In ahead of a peer too far back to reach us.** At the Decision Point, a peer on the circle in
+   the clearance arc that is farther from the arrival point than it flies at ``v_max`` while we fly
+   the path still to go at ``v_min``, plus ``s + h``, does not refuse us.
 """
 from __future__ import annotations
 
@@ -42,7 +45,8 @@ from typing import Sequence
 
 from .geometry import (TWO_PI, corridor_segment, dist_point_segment, leave_point, left_leave_point,
                        left_loiter_centre, right_loiter_centre, wrap_2pi, wrap_pi)
-from .fast_rules import FastPredictions, pass_gap
+from .fast_arrival import ArrivalRules
+from .fast_rules import FastPredictions
 from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
 from .state import NAN, Memory, visible
 from .params import LawParams
@@ -74,7 +78,7 @@ class FastMemory(Memory):
     t_turned_out: float = -math.inf  # when rule 7 last reached its Leave Point (once a loop: no chatter)
 
 
-class FastLaw(FastPredictions, CoordinationLaw):
+class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
     """The ``fast`` strategy. Same interface, same memory snapshot/restore as the paper's law."""
 
     def __init__(self, uav_id: int, params: LawParams):
@@ -111,9 +115,7 @@ class FastLaw(FastPredictions, CoordinationLaw):
         # rule 8 steers no nearer the centre than this: a loop begun there stays s and the hysteresis
         # outside the Decision Point, inside which the peers committed to their final approach fly
         self._r_steer_end_m = self._d_dp_m + k.dp_tolerance_m + 2.0 * params.r_l_m + s + k.block_hysteresis_m
-        # rule 9: the gap an on-circle peer in the clearance arc must surely have ahead of us on arrival
-        self._pass_need_m, self._pass_rad = pass_gap(params, self._v_arc, self._d_dp_m)
-        self._through: list[int] = []          # the peers rule 9 let us pass behind at the last check
+        self._init_arrival(params)             # rules 9 and 10
 
     # ------------------------------------------------------------------ main entry
 

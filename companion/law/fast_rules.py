@@ -22,51 +22,8 @@ _STEER_OFFSETS = tuple(d for k in range(1, _STEER_STEPS + 1) for d in (k * _STEE
                                                                         -k * _STEER_MAX_RAD / _STEER_STEPS))
 
 
-def pass_gap(params: LawParams, v_arc_mps: float, d_dp_m: float) -> tuple[float | None, float]:
-    """Rule 9's constants: ``(gap_m, arc_rad)``. ``gap_m`` is how far ahead of our arrival point an
-    on-circle peer must surely be when we arrive for the Decision Point to let us through though it
-    is in the clearance arc now: the larger of ``u* = R_l acos(1 - (s + h) / R_l)`` (the last ``u*``
-    of our final arc is within ``s + h`` outward of the circle's tangent at the arrival point) and
-    ``pi / 2 (s + h)`` (README rule 9); None when ``s + h > R_l (1 - cos psi)``. ``arc_rad``: that front."""
-    k = params.coordination
-    sh = params.safety_distance_m + k.block_hysteresis_m
-    r_l, w = params.r_l_m, k.design_wind_mps
-    v_peer = params.airframe.v_min_mps - w
-    if sh > r_l * (1.0 - math.cos(params.psi_rad)) or v_peer <= 0.0:
-        return None, 0.0
-    need = max(r_l * math.acos(1.0 - sh / r_l), 0.5 * math.pi * sh)
-    path = d_dp_m - params.d_fcp_m + params.l_a_m
-    return need, max(0.0, (v_peer * path / (v_arc_mps + w) - need) / params.circle.radius_m)
-
-
 class FastPredictions:
-    """Rules 3, 5, 6, 8 and 9 of the fast strategy (see companion/law/fast.py)."""
-
-    # ------------------------------------------------------------------ rule 9: through behind a peer
-
-    def occupying(self, alpha_arr: float, seen: list[PeerState]) -> list[int]:
-        """The Decision Point's clearance rule, the paper's arc, but a peer on the circle in it does
-        not refuse us when, at its slowest (``v_min`` less the design wind) and we at our fastest
-        (``v_arc`` plus that wind, or our speed now), it will be at least ``_pass_need_m`` ahead of
-        the arrival point when we reach it (README rule 9 gives why that keeps ``s``)."""
-        out = super().occupying(alpha_arr, seen)
-        need = self._pass_need_m
-        self._through = []
-        if not out or need is None:
-            return out
-        p = self.p
-        w = p.coordination.design_wind_mps
-        x, y = self._xy
-        path = max(0.0, math.hypot(x, y) - p.d_fcp_m) + p.l_a_m
-        reach = (p.airframe.v_min_mps - w) * path / max(self._v_arc + w, self._own_v) - need
-        r_o = p.circle.radius_m
-        through = {j.uav_id for j in seen if j.uav_id in out and j.mode is Mode.ON_CIRCLE
-                   and wrap_2pi(alpha_arr - math.atan2(j.y_m, j.x_m)) * r_o <= reach}
-        self._through = sorted(through)
-        return [i for i in out if i not in through]
-
-    def _passing_note(self) -> str:
-        return f" (rule 9: passing behind {', '.join(map(str, self._through))})" if self._through else ""
+    """Rules 3, 5, 6 and 8 of the fast strategy (see companion/law/fast.py)."""
 
     # ------------------------------------------------------------------ rule 5: predicted passing
 
@@ -282,11 +239,14 @@ class FastPredictions:
         arc = self._predict_rad
         ahead = self._ahead_rad
         front = self._pass_rad - self._pad_rad
+        back = self._back_rad + self._pad_rad           # rule 10: the arc's rear, from here to its end
+        rear = self.p.clearance_rad - self._back_rad
         for b, t_from, on in traffic:
             if t_go_s < t_from:
                 continue
             bj = b + w_c * t_go_s
-            if on and front > 0.0 and in_arc_behind(bj, alpha_arr, front):
+            if on and (front > 0.0 and in_arc_behind(bj, alpha_arr, front)
+                       or rear > 0.0 and in_arc_behind(bj, alpha_arr - back, rear)):
                 continue
             if in_arc_behind(bj, alpha_arr + self._pad_rad, arc) or in_arc_behind(alpha_arr, bj + w_c * t_fa_s, ahead):
                 return False
@@ -312,10 +272,12 @@ class FastPredictions:
         w_c = self.p.omega_circle_radps
         arc = self.p.clearance_rad
         alpha_arr = self.m.line_phi + self.p.arrival_offset_rad
-        front = self._pass_rad
-        slots = [(b, on and front > 0.0) for b, t_from, on in traffic if t_from == 0.0]
-        def refuses(bj: float, passable: bool) -> bool:    # noqa: E306  (rule 9: a peer in the front passes)
-            return in_arc_behind(bj, alpha_arr, arc) and not (passable and in_arc_behind(bj, alpha_arr, front))
+        front, back = self._pass_rad, self._back_rad
+        rear = arc - back
+        slots = [(b, on) for b, t_from, on in traffic if t_from == 0.0]
+        def refuses(bj: float, on: bool) -> bool:    # noqa: E306  (rules 9, 10: on the circle, the front and the rear pass)
+            return in_arc_behind(bj, alpha_arr, arc) and not (on and (front > 0.0 and in_arc_behind(bj, alpha_arr, front)
+                                                                      or rear > 0.0 and in_arc_behind(bj, alpha_arr - back, rear)))
         return all(any(refuses(b + w_c * dist_m / cand, on) for b, on in slots) for cand in self._speeds(hi, lo))
 
     def _cruise_plan(self, x: float, y: float) -> tuple[float, float]:

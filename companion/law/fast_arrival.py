@@ -1,0 +1,98 @@
+"""The ``fast`` strategy's clearance rule at the Decision Point (companion/law/fast.py uses it): the
+paper's arc, less two kinds of peer on the circle that the arc refuses although they cannot come
+within ``s + h`` of us (``h`` the hysteresis): rule 9, a peer that will surely be ahead of the
+arrival point when we reach it; rule 10, one that is surely too far behind it to reach us before we
+are on the circle. A mixin of :class:`companion.law.fast.FastLaw`. Pure."""
+from __future__ import annotations
+
+import math
+
+from .geometry import wrap_2pi
+from .params import LawParams
+from .types import Mode, PeerState
+
+
+def pass_gap(params: LawParams, v_arc_mps: float, d_dp_m: float) -> tuple[float | None, float]:
+    """Rule 9's constants: ``(gap_m, arc_rad)``. ``gap_m`` is how far ahead of our arrival point an
+    on-circle peer must surely be when we arrive for the Decision Point to let us through though it
+    is in the clearance arc now: the larger of ``u* = R_l acos(1 - (s + h) / R_l)`` (the last ``u*``
+    of our final arc is within ``s + h`` outward of the circle's tangent at the arrival point) and
+    ``pi / 2 (s + h)`` (README rule 9); None when ``s + h > R_l (1 - cos psi)``. ``arc_rad``: that front."""
+    k = params.coordination
+    sh = params.safety_distance_m + k.block_hysteresis_m
+    r_l, w = params.r_l_m, k.design_wind_mps
+    v_peer = params.airframe.v_min_mps - w
+    if sh > r_l * (1.0 - math.cos(params.psi_rad)) or v_peer <= 0.0:
+        return None, 0.0
+    need = max(r_l * math.acos(1.0 - sh / r_l), 0.5 * math.pi * sh)
+    path = d_dp_m - params.d_fcp_m + params.l_a_m
+    return need, max(0.0, (v_peer * path / (v_arc_mps + w) - need) / params.circle.radius_m)
+
+
+def behind_reach(params: LawParams, path_m: float) -> float | None:
+    """Rule 10: how far (straight) from our arrival point a peer must be now for it surely not to come
+    within ``s + h`` of us before we are there, ``path_m`` on: it at its fastest (``v_max`` plus the
+    design wind), we at our slowest (``v_min`` less it). None when the wind reaches ``v_min``."""
+    k = params.coordination
+    a = params.airframe
+    v_us = a.v_min_mps - k.design_wind_mps
+    if v_us <= 0.0:
+        return None
+    return (a.v_max_mps + k.design_wind_mps) * path_m / v_us + params.safety_distance_m + k.block_hysteresis_m
+
+
+def behind_arc(params: LawParams, d_dp_m: float) -> float:
+    """Rule 10 for rule 3's prediction: the polar angle behind the arrival point beyond which an
+    on-circle peer is ``behind_reach`` away (chord) when we are at the Decision Point; ``inf``: none."""
+    reach = behind_reach(params, d_dp_m - params.d_fcp_m + params.l_a_m)
+    r_o = params.circle.radius_m
+    if reach is None or reach >= 2.0 * r_o:
+        return math.inf
+    return 2.0 * math.asin(reach / (2.0 * r_o))
+
+
+class ArrivalRules:
+    """Rules 9 and 10 of the fast strategy (see companion/law/fast.py)."""
+
+    def _init_arrival(self, params: LawParams) -> None:
+        # rule 9: the gap an on-circle peer in the clearance arc must surely have ahead of us on arrival
+        self._pass_need_m, self._pass_rad = pass_gap(params, self._v_arc, self._d_dp_m)
+        # rule 10: the clearance arc's part behind this angle holds no on-circle peer that can reach us
+        self._back_rad = behind_arc(params, self._d_dp_m)
+        self._through: list[int] = []          # the peers rule 9 let us pass behind at the last check
+        self._before: list[int] = []           # the peers rule 10 let us go in ahead of
+
+    def occupying(self, alpha_arr: float, seen: list[PeerState]) -> list[int]:
+        """The Decision Point's clearance rule, the paper's arc, less the peers on the circle that rule 9
+        or rule 10 lets us past (README rules 9 and 10 give why that keeps ``s``).
+        Rule 9: at its slowest (``v_min`` less the design wind) and we at our fastest (``v_arc`` plus
+        that wind, or our speed now), it will be at least ``_pass_need_m`` ahead of the arrival point
+        when we reach it. Rule 10: it is now farther (straight) from the arrival point than it can fly
+        at its fastest while we fly the path still to go at our slowest, plus ``s + h``."""
+        out = super().occupying(alpha_arr, seen)
+        self._through, self._before = [], []
+        if not out:
+            return out
+        p = self.p
+        x, y = self._xy
+        path = max(0.0, math.hypot(x, y) - p.d_fcp_m) + p.l_a_m
+        r_o = p.circle.radius_m
+        on = [j for j in seen if j.uav_id in out and j.mode is Mode.ON_CIRCLE]
+        need = self._pass_need_m
+        if need is not None:
+            w = p.coordination.design_wind_mps
+            reach = (p.airframe.v_min_mps - w) * path / max(self._v_arc + w, self._own_v) - need
+            self._through = sorted({j.uav_id for j in on
+                                    if wrap_2pi(alpha_arr - math.atan2(j.y_m, j.x_m)) * r_o <= reach})
+        far = behind_reach(p, path)
+        if far is not None:
+            ax, ay = r_o * math.cos(alpha_arr), r_o * math.sin(alpha_arr)
+            self._before = sorted({j.uav_id for j in on if j.uav_id not in self._through
+                                   and math.hypot(j.x_m - ax, j.y_m - ay) >= far})
+        let = set(self._through) | set(self._before)
+        return [i for i in out if i not in let]
+
+    def _passing_note(self) -> str:
+        notes = [f"rule {k}: {what} {', '.join(map(str, ids))}"
+                 for k, what, ids in ((9, "passing behind", self._through), (10, "ahead of", self._before)) if ids]
+        return f" ({'; '.join(notes)})" if notes else ""
