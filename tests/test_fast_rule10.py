@@ -1,4 +1,4 @@
-"""Rule 10 of the ``fast`` strategy (companion/law/fast_arrival.py ``behind_reach``, ``occupying``): at
+"""Rule 10 of the ``fast`` strategy (companion/law/fast_arrival.py ``behind_reach``, ``clearance``): at
 the Decision Point, a peer on the circle in the clearance arc that is farther from the arrival point
 than it can fly (at ``v_max``) while we fly the path still to go (at ``v_min``), plus ``s`` and the
 hysteresis, does not refuse us. README "The `fast` strategy", rule 10, gives why that keeps ``s``;

@@ -1,4 +1,4 @@
-"""Rule 9 of the ``fast`` strategy (companion/law/fast_arrival.py ``pass_gap``, ``occupying``): at the
+"""Rule 9 of the ``fast`` strategy (companion/law/fast_arrival.py ``pass_gap``, ``clearance``): at the
 Decision Point, a peer on the circle in the clearance arc that will surely be ``gap`` ahead of the
 arrival point when we reach it does not refuse us. README "The `fast` strategy", rule 9, gives why
 that keeps ``s``; the geometry test below flies that argument's worst cases."""

@@ -59,40 +59,35 @@ class ArrivalRules:
         self._pass_need_m, self._pass_rad = pass_gap(params, self._v_arc, self._d_dp_m)
         # rule 10: the clearance arc's part behind this angle holds no on-circle peer that can reach us
         self._back_rad = behind_arc(params, self._d_dp_m)
-        self._through: list[int] = []          # the peers rule 9 let us pass behind at the last check
-        self._before: list[int] = []           # the peers rule 10 let us go in ahead of
 
-    def occupying(self, alpha_arr: float, seen: list[PeerState]) -> list[int]:
+    def clearance(self, alpha_arr: float, seen: list[PeerState]) -> tuple[list[int], str]:
         """The Decision Point's clearance rule, the paper's arc, less the peers on the circle that rule 9
-        or rule 10 lets us past (README rules 9 and 10 give why that keeps ``s``).
+        or rule 10 lets us past (README rules 9 and 10 give why that keeps ``s``), and a note naming them.
         Rule 9: at its slowest (``v_min`` less the design wind) and we at our fastest (``v_arc`` plus
         that wind, or our speed now), it will be at least ``_pass_need_m`` ahead of the arrival point
         when we reach it. Rule 10: it is now farther (straight) from the arrival point than it can fly
         at its fastest while we fly the path still to go at our slowest, plus ``s + h``."""
-        out = super().occupying(alpha_arr, seen)
-        self._through, self._before = [], []
+        out = self.occupying(alpha_arr, seen)
         if not out:
-            return out
+            return out, ""
         p = self.p
         x, y = self._xy
         path = max(0.0, math.hypot(x, y) - p.d_fcp_m) + p.l_a_m
         r_o = p.circle.radius_m
         on = [j for j in seen if j.uav_id in out and j.mode is Mode.ON_CIRCLE]
+        through: list[int] = []
+        before: list[int] = []
         need = self._pass_need_m
         if need is not None:
             w = p.coordination.design_wind_mps
             reach = (p.airframe.v_min_mps - w) * path / max(self._v_arc + w, self._own_v) - need
-            self._through = sorted({j.uav_id for j in on
-                                    if wrap_2pi(alpha_arr - math.atan2(j.y_m, j.x_m)) * r_o <= reach})
+            through = sorted({j.uav_id for j in on if wrap_2pi(alpha_arr - math.atan2(j.y_m, j.x_m)) * r_o <= reach})
         far = behind_reach(p, path)
         if far is not None:
             ax, ay = r_o * math.cos(alpha_arr), r_o * math.sin(alpha_arr)
-            self._before = sorted({j.uav_id for j in on if j.uav_id not in self._through
-                                   and math.hypot(j.x_m - ax, j.y_m - ay) >= far})
-        let = set(self._through) | set(self._before)
-        return [i for i in out if i not in let]
-
-    def _passing_note(self) -> str:
+            before = sorted({j.uav_id for j in on if j.uav_id not in through
+                             and math.hypot(j.x_m - ax, j.y_m - ay) >= far})
         notes = [f"rule {k}: {what} {', '.join(map(str, ids))}"
-                 for k, what, ids in ((9, "passing behind", self._through), (10, "ahead of", self._before)) if ids]
-        return f" ({'; '.join(notes)})" if notes else ""
+                 for k, what, ids in ((9, "passing behind", through), (10, "ahead of", before)) if ids]
+        let = set(through) | set(before)
+        return [i for i in out if i not in let], f" ({'; '.join(notes)})" if notes else ""

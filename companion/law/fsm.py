@@ -272,7 +272,7 @@ class CoordinationLaw(CircleFlight):
         if at_dp or dist - m.lead_m <= self._d_dp_m + self.p.coordination.dp_tolerance_m:
             phi = m.line_phi if math.isfinite(m.line_phi) else math.atan2(y, x)
             alpha_arr = phi + self.p.arrival_offset_rad
-            occupied = self.occupying(alpha_arr, seen)
+            occupied, note = self.clearance(alpha_arr, seen)
             if occupied:
                 self._enter_ca(x, y, "clearance", occupied,
                                f"decision point: clearance blocked by {', '.join(map(str, occupied))}")
@@ -285,7 +285,7 @@ class CoordinationLaw(CircleFlight):
             remaining = max(0.0, dist - self.p.d_fcp_m) + self.p.l_a_m
             m.slot_t0 = t_s + remaining / self._arc_v
             m.slot_alpha0 = alpha_arr
-            m.reason = f"decision point: clearance free{self._passing_note()}, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
+            m.reason = f"decision point: clearance free{note}, arrival at {math.degrees(wrap_2pi(alpha_arr)):.1f} deg"
             return
         if m.mode is not _CRUISE:
             if not math.isfinite(m.line_phi):   # from the Leave Point; after a loop keep the line
@@ -345,9 +345,10 @@ class CoordinationLaw(CircleFlight):
         """A peer near our corridor that does not block anyway (the paper's rule: none; fast's rules 4-6)."""
         return False
 
-    def _passing_note(self) -> str:
-        """What the last clearance check let through that the paper's arc held (the paper: nothing)."""
-        return ""
+    def clearance(self, alpha_arr: float, seen: Sequence[PeerState]) -> tuple[list[int], str]:
+        """The Decision Point's clearance rule: the peers that refuse us, and a note of any the
+        paper's arc holds that it let through (the paper: :meth:`occupying`, no note)."""
+        return self.occupying(alpha_arr, seen), ""
 
     def occupying(self, alpha_arr: float, seen: Sequence[PeerState]) -> list[int]:
         """Ids of the peers in the clearance arc ``[alpha_arr - (c l_a + s)/R_o, alpha_arr]``.
