@@ -8,7 +8,6 @@ from typing import Iterator
 
 from .state import circle_angle, visible
 from .geometry import TWO_PI, dist_point_segment, in_arc_behind, wrap_2pi
-from .params import LawParams
 from .types import Mode, PeerState
 
 #: speeds tried by the slot prediction, from the fastest down
