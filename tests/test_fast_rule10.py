@@ -101,3 +101,30 @@ def test_no_rear_passage_where_the_wind_reaches_v_min_or_the_reach_spans_the_cir
     small = _params(clearance_c=3.0)
     assert behind_reach(small, 1e5) > 2.0 * small.circle.radius_m
     assert behind_arc(small, 1e5) == math.inf
+
+
+def test_the_bundled_scenario_goes_in_ahead_of_the_peer_where_the_paper_loops():
+    """configs/scenarios/fast2_ahead.yaml on the kinematic simulator: UAV 2 reaches its Decision Point
+    with UAV 1 in the rear of its clearance arc. ``fast`` goes in ahead by rule 10, keeps ``s``, and is
+    on without a loop; the paper's law refuses it there and loops."""
+    from dataclasses import replace
+
+    from companion.scenario import load_scenario
+    from sitl.kinematic import simulate
+
+    sc = load_scenario("configs/scenarios/fast2_ahead.yaml")
+    assert sc.params.coordination.strategy == "fast"
+    runs = {}
+    for strategy in ("fast", "paper"):
+        p = replace(sc.params, coordination=replace(sc.params.coordination, strategy=strategy))
+        res = simulate(replace(sc, params=p), record=False)
+        assert res.violation_steps == 0 and res.min_sep_m >= p.safety_distance_m
+        joins = {t.uav_id: t.t_s for t in res.transitions if t.mode == "ON_CIRCLE"}
+        assert set(joins) == {1, 2}
+        runs[strategy] = (res, max(joins.values()))
+    fast, paper = runs["fast"], runs["paper"]
+    decided = [t.reason for t in fast[0].transitions if t.uav_id == 2 and t.reason.startswith("decision point")]
+    assert len(decided) == 1 and "rule 10: ahead of 1" in decided[0], decided
+    assert not [t for t in fast[0].transitions if t.mode == "COLLISION_AVOIDANCE"]
+    assert any("clearance blocked by 1" in t.reason for t in paper[0].transitions if t.uav_id == 2)
+    assert fast[1] < paper[1] - 30.0
