@@ -71,3 +71,25 @@ def test_the_cli_names_px4s_roll_limit_and_its_fixed_offboard_airspeed(tmp_path)
     # the same roll limit gives the same figures whichever autopilot names it
     same = subprocess.run(cmd + ["--autopilot", "px4", "--roll-limit-deg", "45"], capture_output=True, text=True)
     assert same.stdout.split("maximum wind:")[1].split("(")[0] == ap.stdout.split("maximum wind:")[1].split("(")[0]
+
+
+def test_fast_is_no_go_in_a_wind_above_its_design_wind_and_paper_is_not(tmp_path):
+    """``fast``'s rules 9 and 10 take ground speeds within [v_min - W, v_max + W], W the design wind:
+    a stronger wind voids their margin, so the envelope says NO-GO and names the key; the paper's law,
+    with the same airframe and wind, is GO (its loiters have the margin)."""
+    from companion.scenario import load_scenario
+    sc = load_scenario().raw
+    sc["coordination"] = {"clearance_c": 2.0, "nominal_turn_fraction": 0.8}        # design wind 0: R_l 125 m
+    assert envelope(paper_params(nominal_turn_fraction=0.8), 1.5, 45.0)["go"]
+    fast = paper_params(nominal_turn_fraction=0.8, strategy="fast")
+    e = envelope(fast, 1.5, 45.0)
+    assert not e["go"] and e["max_wind_mps"] == pytest.approx(0.0)
+    assert [name for name, *_, ok in e["checks"] if not ok] == ["wind, for fast's rules 9 and 10 (m/s)"]
+    windy = paper_params(nominal_turn_fraction=0.8, strategy="fast", design_wind_mps=1.5)
+    assert envelope(windy, 1.5, 45.0)["go"] and envelope(windy, 1.5, 45.0)["max_wind_mps"] == pytest.approx(1.5)
+    sc["coordination"]["strategy"] = "fast"
+    f = tmp_path / "fast.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "envelope", str(f), "--wind-mps", "1.5"],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "NO-GO" in r.stdout and "design_wind_mps >= 1.5" in r.stdout, r.stdout

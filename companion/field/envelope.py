@@ -17,7 +17,10 @@ what the aircraft does (the output says so). Every figure is a closed form, so a
 - the ground-speed margin upwind is ``v_min - W`` (must be positive, i.e. progress into wind even
   at the slowest airspeed).
 
-The maximum wind is the smallest of ``W_loiter, W_speed, W_bank, v_min``.
+The maximum wind is the smallest of ``W_loiter, W_speed, W_bank, v_min``; with ``coordination.strategy:
+fast`` also ``coordination.design_wind_mps`` itself: its rules 9 and 10 let a UAV into the clearance
+arc on ground speeds within ``[v_min - W, v_max + W]``, ``W`` that design wind (README, the ``fast``
+strategy), so a wind above it voids their margin.
 """
 from __future__ import annotations
 
@@ -43,6 +46,8 @@ def envelope(params: LawParams, wind_mps: float, roll_limit_deg: float = 45.0) -
     w_speed = min(a.v_max_mps - a.v_c_mps, a.v_c_mps - a.v_min_mps)
     w_bank = math.sqrt(G * r_l * math.tan(lim)) - a.v_c_mps
     w_max = min(w_loiter, w_speed, w_bank, a.v_min_mps)
+    w_fast = params.coordination.design_wind_mps if params.coordination.strategy == "fast" else math.inf
+    w_max = min(w_max, w_fast)
     checks = [
         ("ground speed upwind at v_min (m/s)", a.v_min_mps - w, "> 0", a.v_min_mps - w > 0.0),
         ("loiter turn rate downwind (rad/s)", vg_down / r_l, f"<= omega_max {a.omega_max_radps:g}",
@@ -51,6 +56,9 @@ def envelope(params: LawParams, wind_mps: float, roll_limit_deg: float = 45.0) -
         ("bank in a loiter downwind (deg)", bank_rl, f"<= roll limit {roll_limit_deg:g}", bank_rl <= roll_limit_deg),
         ("bank on the circle downwind (deg)", bank_ro, f"<= roll limit {roll_limit_deg:g}", bank_ro <= roll_limit_deg),
     ]
+    if math.isfinite(w_fast):
+        checks.append(("wind, for fast's rules 9 and 10 (m/s)", w, f"<= coordination.design_wind_mps {w_fast:g}",
+                       w <= w_fast + 1e-12))
     return {
         "wind_mps": w,
         "roll_limit_deg": roll_limit_deg,
@@ -62,6 +70,7 @@ def envelope(params: LawParams, wind_mps: float, roll_limit_deg: float = 45.0) -
         "max_wind_loiter_mps": w_loiter,
         "max_wind_speed_mps": w_speed,
         "max_wind_bank_mps": w_bank,
+        "max_wind_fast_mps": w_fast,
         "max_wind_mps": w_max,
         "checks": checks,
         "go": all(ok for *_, ok in checks),
@@ -113,14 +122,16 @@ def run(args) -> int:
     c.print(t)
     c.print(f"maximum wind: {e['max_wind_mps']:.2f} m/s  (loiter sizing {e['max_wind_loiter_mps']:.2f}, "
             f"speed bounds {e['max_wind_speed_mps']:.2f}, {roll_name} {e['max_wind_bank_mps']:.2f}, "
-            f"progress upwind {params.airframe.v_min_mps:.2f})")
+            f"progress upwind {params.airframe.v_min_mps:.2f}"
+            + (f", fast's design wind {e['max_wind_fast_mps']:.2f}" if math.isfinite(e["max_wind_fast_mps"]) else "") + ")")
     if ap == "px4":
         c.print("[yellow]PX4[/]: fixed-wing OFFBOARD flies FW_AIRSPD_TRIM; the law's speed commands are not flown, so "
                 "the speed-bounds figure is the law's demand, not the aircraft's (set FW_AIRSPD_TRIM = v_c)")
     if e["go"]:
         c.print("[green]GO[/]: the mission is flyable in this wind")
         return 0
-    fix = "" if e["max_wind_loiter_mps"] >= args.wind_mps else \
-        f"; to fly it, set coordination.design_wind_mps >= {args.wind_mps:g} (larger loiters)"
+    fix = "" if min(e["max_wind_loiter_mps"], e["max_wind_fast_mps"]) >= args.wind_mps else \
+        f"; to fly it, set coordination.design_wind_mps >= {args.wind_mps:g} (larger loiters" + \
+        (", and fast's rules 9 and 10 reckon with it)" if math.isfinite(e["max_wind_fast_mps"]) else ")")
     c.print(f"[red]NO-GO[/]: wind above what these bounds allow{fix}")
     return 1
