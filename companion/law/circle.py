@@ -12,6 +12,7 @@ from .types import Command, PeerState
 
 _PI = math.pi
 _HALF_PI = math.pi / 2
+_hypot, _atan2, _atan, _isfinite = math.hypot, math.atan2, math.atan, math.isfinite   # once, not per tick
 
 
 class CircleFlight:
@@ -67,12 +68,12 @@ class CircleFlight:
         """Arc length to the nearest visible peer ahead on the circle (inf: none); ``beta`` is
         ``atan2(y, x)``, given when the caller has it."""
         if beta is None:
-            beta = math.atan2(y, x)
+            beta = _atan2(y, x)
         best = math.inf
         r2 = self._range2_m2
         on = _ON_CIRCLE
         own_id = self.uav_id
-        atan2 = math.atan2
+        atan2 = _atan2
         for j in self._peers:          # every tick on the circle: no intermediate list (see visible())
             if j.mode is not on or j.uav_id == own_id:
                 continue
@@ -126,11 +127,11 @@ class CircleFlight:
         """ON_CIRCLE: virtual leader with phase (speed) and radial (vector field) feedback. Every tick
         of most of a flight: written out with the constants of __init__ (same operations, same order)."""
         m = self.m
-        r = math.hypot(x, y)
-        beta = math.atan2(y, x)
+        r = _hypot(x, y)
+        beta = _atan2(y, x)
         gap = self._gap_ahead_m(x, y, beta)
         a0 = m.slot_alpha0
-        slot = ((a0 + self._omega_c * (t_s - m.slot_t0) + _PI) % TWO_PI - _PI) if math.isfinite(a0) else NAN
+        slot = ((a0 + self._omega_c * (t_s - m.slot_t0) + _PI) % TWO_PI - _PI) if _isfinite(a0) else NAN
         e_phase = (slot - beta + _PI) % TWO_PI - _PI
         e_even = self._even_phase(x, y, beta) if self._even else None
         if e_even is not None:
@@ -155,7 +156,7 @@ class CircleFlight:
         v_min, v_max = self._v_min, self._v_max
         v = v_min if v < v_min else (v_max if v > v_max else v)
         r_l = self._r_l
-        desired = beta + _HALF_PI + math.atan(self._k_radial * (r - self._r_o) / r_l)
+        desired = beta + _HALF_PI + _atan(self._k_radial * (r - self._r_o) / r_l)
         w = v / (r_l if r_l > r else r) + self._k_heading * ((desired - th + _PI) % TWO_PI - _PI)
         w_max = self._w
         w = -w_max if w < -w_max else (w_max if w > w_max else w)
