@@ -9,7 +9,7 @@ import pytest
 
 from companion.law import CoordinationLaw
 from companion.law.fast_arrival import behind_arc, behind_reach
-from companion.law.types import Mode
+from companion.law.types import Mode, OwnState, PeerState
 from tests.test_fast_rule9 import CASES, _decision, _params
 
 
@@ -128,3 +128,126 @@ def test_the_bundled_scenario_goes_in_ahead_of_the_peer_where_the_paper_loops():
     assert not [t for t in fast[0].transitions if t.mode == "COLLISION_AVOIDANCE"]
     assert any("clearance blocked by 1" in t.reason for t in paper[0].transitions if t.uav_id == 2)
     assert fast[1] < paper[1] - 30.0
+
+
+def _fa_point(p, u_m):
+    """A point of the ideal final approach on the radial line at angle 0 with ``u_m`` of it still to fly
+    (the straight piece in to the FCP, then the right turn onto the circle), as arrays."""
+    import numpy as np
+    r_l, d_fcp, l_a = p.r_l_m, p.d_fcp_m, p.l_a_m
+    u = np.asarray(u_m, dtype=float)
+    flown = np.clip(l_a - u, 0.0, l_a)                   # along the arc
+    a = -math.pi / 2 - flown / r_l
+    x = np.where(u > l_a, d_fcp + (u - l_a), d_fcp + r_l * np.cos(a))
+    y = np.where(u > l_a, 0.0, r_l + r_l * np.sin(a))
+    return x, y
+
+
+def _committed_min_distance(p, back_rad, u_j, v_us, v_j, v_on):
+    """We fly in from fast's Decision Point (line at angle 0) at ``v_us``, then on the circle at ``v_on``;
+    a committed peer on the final approach of the line at ``-back_rad``, ``u_j`` of it still to fly, at
+    ``v_j``. The smallest distance until the peer is on the circle (the circle's guard keeps it after)."""
+    import numpy as np
+    r_o = p.circle.radius_m
+    path = _path_m(p)
+    t_us, t_j = path / v_us, u_j / v_j
+    t = np.linspace(0.0, t_j, 6001)
+    ox, oy = _fa_point(p, np.maximum(path - v_us * t, 0.0))
+    on = t > t_us
+    beta = p.arrival_offset_rad + v_on * (t - t_us) / r_o
+    ox, oy = np.where(on, r_o * np.cos(beta), ox), np.where(on, r_o * np.sin(beta), oy)
+    jx0, jy0 = _fa_point(p, u_j - v_j * t)
+    c, s = math.cos(-back_rad), math.sin(-back_rad)
+    jx, jy = c * jx0 - s * jy0, s * jx0 + c * jy0
+    return float(np.min(np.hypot(ox - jx, oy - jy)))
+
+
+@pytest.mark.parametrize("p", CASES, ids=lambda p: f"R_o{p.circle.radius_m:.0f}-R_l{p.r_l_m:.0f}-s{p.safety_distance_m:.0f}")
+def test_the_committed_peers_rule_10_lets_through_keep_s_and_the_hysteresis_at_the_worst_speeds(p):
+    """Committed peers that rule 10 lets us in ahead of, at the edge of its reach (their straight distance
+    to our arrival point just ``behind_reach``), on radial lines from 0.5 rad ahead of ours to half a
+    turn behind (those ``_joins_behind`` accepts), flown at the bounds of every speed (ours in, ours on
+    the circle, theirs): never nearer than ``s + hysteresis`` until they are on the circle too. Either
+    condition alone keeps these airframes clear (the reach, or the arrival point behind ours by
+    ``s + h``); with a reach of ``0.3 L + s + h`` and no such arrival-point test, this fails."""
+    import numpy as np
+    law = CoordinationLaw(2, p)
+    r_o, eps = p.circle.radius_m, p.arrival_offset_rad
+    w, a = p.coordination.design_wind_mps, p.airframe
+    sh = p.safety_distance_m + p.coordination.block_hysteresis_m
+    far = behind_reach(p, _path_m(p))
+    if far is None:
+        return
+    ax, ay = r_o * math.cos(eps), r_o * math.sin(eps)
+    u_max = law._d_dp_m + p.coordination.dp_tolerance_m - p.d_fcp_m + p.l_a_m
+    us = np.linspace(0.0, u_max, 2001)
+    ours = (a.v_min_mps - w, law._v_arc + w)
+    theirs = (a.v_min_mps - w, a.v_c_mps, a.v_max_mps + w)
+    flown = 0
+    for back in np.linspace(-0.5, math.pi, 281):          # its line this far behind ours (and so its arrival point)
+        jx0, jy0 = _fa_point(p, us)
+        c, s = math.cos(-back), math.sin(-back)
+        d = np.hypot(c * jx0 - s * jy0 - ax, s * jx0 + c * jy0 - ay)
+        ok = np.nonzero(d >= far)[0]
+        if not len(ok):
+            continue
+        u_j = float(us[ok[0]])          # the nearest point of its approach rule 10 allows
+        jx, jy = _fa_point(p, u_j)
+        peer = PeerState(1, float(c * jx - s * jy), float(s * jx + c * jy), 0.0, Mode.FINAL_APPROACH, 0.0, 0.0, 0.0)
+        law._xy = (law._d_dp_m, 0.0)
+        if not law._joins_behind(eps, peer):
+            continue
+        flown += 1
+        worst = min(_committed_min_distance(p, back, max(u_j, 1e-3), vu, vj, vo)
+                    for vu in ours for vj in theirs for vo in ours)
+        assert worst >= sh - 1e-6, (back, u_j, worst)
+    assert flown or far > 2.0 * r_o + u_max
+
+
+def test_a_committed_peer_far_back_lets_fast_in_ahead_and_a_near_one_does_not():
+    """At its Decision Point a UAV goes in ahead of a peer committed to a final approach far behind its
+    own (rule 10; the paper's law refuses it); the same peer nearer the arrival point than rule 10's
+    reach refuses it."""
+    p = _params(clearance_c=3.0)
+    law = CoordinationLaw(2, p)
+    r_o, eps = p.circle.radius_m, p.arrival_offset_rad
+    far = behind_reach(p, _path_m(p))
+    w_c = p.omega_circle_radps
+
+    def committed(slot_back, u):
+        """The peer ``u`` from its arrival point, its slot ``slot_back`` behind our arrival point."""
+        slot = eps - slot_back                               # where it would be had it arrived
+        phi = slot + w_c * u / law._v_arc - eps              # its radial line
+        jx, jy = _fa_point(p, u)
+        c, s = math.cos(phi), math.sin(phi)
+        x, y = float(c * jx - s * jy), float(s * jx + c * jy)
+        return PeerState(1, x, y, math.atan2(-y, -x), Mode.FINAL_APPROACH, x, y, slot, p.airframe.v_c_mps)
+
+    def decide(strategy, peer):
+        q = _params(strategy, clearance_c=3.0)
+        me = CoordinationLaw(2, q)
+        x, t, v = q.d_dp_m + 400.0, 0.0, q.airframe.v_c_mps
+        while t < 200.0:
+            c = me.update(OwnState(x, 0.0, math.pi, v), [peer], t)
+            if c.mode in (Mode.FINAL_APPROACH, Mode.COLLISION_AVOIDANCE):
+                return c
+            v = c.v_mps
+            x, t = x - v * 0.1, t + 0.1
+        raise AssertionError("never reached its Decision Point")
+
+    arc = p.clearance_rad
+    # its slot in the arc's rear, its own approach still long: far from our arrival point
+    u = p.d_dp_m - p.d_fcp_m + p.l_a_m
+    peer = committed(0.95 * arc, u)
+    assert math.hypot(peer.x_m - r_o * math.cos(eps), peer.y_m - r_o * math.sin(eps)) >= far
+    c = decide("fast", peer)
+    assert c.mode == Mode.FINAL_APPROACH and "rule 10: ahead of 1" in c.reason, c.reason
+    assert decide("paper", peer).mode == Mode.COLLISION_AVOIDANCE
+    # nearly arrived, its slot in the arc's middle: nearer than the reach, so the Decision Point's rule
+    # (asked at the DP: flown in, this peer would first block our corridor) still refuses
+    near = committed(0.5 * arc, 1.0)
+    assert math.hypot(near.x_m - r_o * math.cos(eps), near.y_m - r_o * math.sin(eps)) < far
+    law.update(OwnState(law._d_dp_m, 0.0, math.pi, p.airframe.v_c_mps), [], 0.0)
+    law._xy = (law._d_dp_m, 0.0)
+    assert law.clearance(eps, [near]) == ([1], "")
+    assert law.clearance(eps, [peer]) == ([], " (rule 10: ahead of 1)")

@@ -1,8 +1,9 @@
 """The ``fast`` strategy's clearance rule at the Decision Point (companion/law/fast.py uses it): the
-paper's arc, less two kinds of peer on the circle that the arc refuses although they cannot come
-within ``s + h`` of us (``h`` the hysteresis): rule 9, a peer that will surely be ahead of the
-arrival point when we reach it; rule 10, one that is surely too far behind it to reach us before we
-are on the circle. A mixin of :class:`companion.law.fast.FastLaw`. Pure."""
+paper's arc, less two kinds of peer that the arc refuses although they cannot come within ``s + h``
+of us (``h`` the hysteresis): rule 9, a peer on the circle that will surely be ahead of the arrival
+point when we reach it; rule 10, a peer on the circle, or committed to a final approach that ends
+behind ours, that is surely too far from the arrival point to reach us before we are on the circle.
+A mixin of :class:`companion.law.fast.FastLaw`. Pure."""
 from __future__ import annotations
 
 import math
@@ -59,6 +60,27 @@ class ArrivalRules:
         self._pass_need_m, self._pass_rad = pass_gap(params, self._v_arc, self._d_dp_m)
         # rule 10: the clearance arc's part behind this angle holds no on-circle peer that can reach us
         self._back_rad = behind_arc(params, self._d_dp_m)
+        # rule 10 for a committed peer: its arrival point behind ours by at least this polar angle
+        # (a chord of s + h), and the ratio of its fastest ground speed to our slowest
+        k, a, r_o = params.coordination, params.airframe, params.circle.radius_m
+        sh = params.safety_distance_m + k.block_hysteresis_m
+        self._join_back_rad = 2.0 * math.asin(sh / (2.0 * r_o)) if sh < 2.0 * r_o else math.inf
+        v_us = a.v_min_mps - k.design_wind_mps
+        self._speed_ratio = (a.v_max_mps + k.design_wind_mps) / v_us if v_us > 0.0 else math.inf
+
+    def _joins_behind(self, alpha_arr: float, j: PeerState) -> bool:
+        """Rule 10's second kind: ``j`` is committed to a final approach whose arrival point is behind
+        ours by ``_join_back_rad`` at least, and we stay within half a turn ahead of all it still has
+        to fly, for as long as it can take to fly it. The whole of a final approach still to fly lies
+        within the arrival offset (``psi``'s polar angle) ahead of where the UAV is now (README rule 10)."""
+        if j.mode is not Mode.FINAL_APPROACH:
+            return False
+        p = self.p
+        back = wrap_2pi(alpha_arr - math.atan2(j.y_m, j.x_m))
+        if back - p.arrival_offset_rad < self._join_back_rad:
+            return False
+        path_j = max(0.0, math.hypot(j.x_m, j.y_m) - p.d_fcp_m) + p.l_a_m
+        return back + self._speed_ratio * path_j / p.circle.radius_m <= math.pi
 
     def clearance(self, alpha_arr: float, seen: list[PeerState]) -> tuple[list[int], str]:
         """The Decision Point's clearance rule, the paper's arc, less the peers on the circle that rule 9
@@ -66,7 +88,8 @@ class ArrivalRules:
         Rule 9: at its slowest (``v_min`` less the design wind) and we at our fastest (``v_arc`` plus
         that wind, or our speed now), it will be at least ``_pass_need_m`` ahead of the arrival point
         when we reach it. Rule 10: it is now farther (straight) from the arrival point than it can fly
-        at its fastest while we fly the path still to go at our slowest, plus ``s + h``."""
+        at its fastest while we fly the path still to go at our slowest, plus ``s + h``; on the circle,
+        or committed to a final approach that ends behind ours (:meth:`_joins_behind`)."""
         out = self.occupying(alpha_arr, seen)
         if not out:
             return out, ""
@@ -85,7 +108,8 @@ class ArrivalRules:
         far = behind_reach(p, path)
         if far is not None:
             ax, ay = r_o * math.cos(alpha_arr), r_o * math.sin(alpha_arr)
-            before = sorted({j.uav_id for j in on if j.uav_id not in through
+            before = sorted({j.uav_id for j in seen if j.uav_id in out and j.uav_id not in through
+                             and (j.mode is Mode.ON_CIRCLE or self._joins_behind(alpha_arr, j))
                              and math.hypot(j.x_m - ax, j.y_m - ay) >= far})
         notes = [f"rule {k}: {what} {', '.join(map(str, ids))}"
                  for k, what, ids in ((9, "passing behind", through), (10, "ahead of", before)) if ids]

@@ -207,7 +207,8 @@ class FastPredictions:
         """Where every peer in view counts on the circle: ``(angle now, from when, on the circle)``, the angle
         moving at omega_c; ``from when`` (s from now) is 0 for a peer on the circle or committed (its
         polar angle or slot), and for a peer cruising in, the time it reaches its own Decision Point
-        (its slot as it would get it at its speed now). The peers in detection range (the paper's
+        (its slot as it would get it at its speed now). ``on the circle`` (rules 9 and 10 may pass it)
+        for a committed peer too: by the time we reach our Decision Point it mostly is. The peers in detection range (the paper's
         limited detection), or out to ``fast_traffic_reach`` detection ranges where the radio carries
         that far: the speed is an optimisation, never a safety gate, and every other rule (the DP's
         clearance rule among them) sees only the detection range."""
@@ -220,8 +221,8 @@ class FastPredictions:
             if j.uav_id == self.uav_id:
                 continue
             b = circle_angle(j)
-            if b is not None:
-                out.append((b, 0.0, j.mode is Mode.ON_CIRCLE))
+            if b is not None:       # a committed peer too: by our Decision Point it is mostly on the circle
+                out.append((b, 0.0, True))
             elif j.mode is Mode.CRUISE and math.isfinite(j.v_mps) and j.v_mps > 0.0:
                 d = math.hypot(j.x_m, j.y_m)
                 t_arr = (max(0.0, d - p.d_fcp_m)) / j.v_mps + p.l_a_m / self._v_arc
