@@ -43,6 +43,7 @@ from .state import (_COLLISION_AVOIDANCE, _CRUISE, _FINAL_APPROACH, _INITIAL_LOI
 
 _PI = math.pi
 _HALF_PI = math.pi / 2
+_isfinite = math.isfinite
 
 #: how far past the Leave Point the heading test still fires (rad); the test value grows
 #: monotonically at about omega_max while loitering, so a step never jumps over this window
@@ -115,8 +116,8 @@ class CoordinationLaw(CircleFlight):
         kinematic simulator overwrites its peer messages in place)."""
         m = self.m
         x, y, th = own.x_m, own.y_m, own.theta_rad
-        isfinite = math.isfinite
-        if not (isfinite(x) and isfinite(y) and isfinite(th) and isfinite(t_s)):
+        isfinite = _isfinite
+        if not isfinite(x + y + th + t_s):      # any of them NaN or infinite (or so large that the sum is)
             # Never raise in flight: hold the last state, command a gentle loiter.
             return self._out(self._v_c, -self._w_nom, False)
         v_own = own.v_mps
