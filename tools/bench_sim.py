@@ -8,7 +8,7 @@ a blocked corridor, where rule 7 is tested every tick.
     python tools/bench_sim.py --profile  # then where the paper scenario's time goes (cProfile, top functions)
     python tools/bench_sim.py --instructions  # then the paper scenario's cost in instructions (valgrind)
 
-Times are the best of a few runs, wall clock and process CPU (on a shared machine the CPU time is
+Times are the best of several runs (15 for the paper scenario), wall clock and process CPU (on a shared machine the CPU time is
 the steadier figure; the load average printed first says how shared it was). The machine itself
 changes speed from day to day (the same commit ran the paper scenario at 2087x on 2026-12-14 and at
 1077x on 2026-12-18): ``--instructions`` counts what the code costs, whatever the machine's speed
@@ -155,9 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     if hasattr(os, "getloadavg"):
         print("load average %.2f %.2f %.2f (1, 5, 15 min) on %d cores" % (*os.getloadavg(), os.cpu_count() or 0))
     paper = load_scenario()
-    wall, res = best_of(lambda: simulate(paper), n=5)
-    cpu, _ = best_of(lambda: simulate(paper), n=5, clock=time.process_time)
-    bare, _ = best_of(lambda: simulate(paper, record=False), n=5, clock=time.process_time)
+    # best of 15 (about 4 s each): on a shared machine fewer runs rarely include an undisturbed one
+    wall, res = best_of(lambda: simulate(paper), n=15)
+    cpu, _ = best_of(lambda: simulate(paper), n=15, clock=time.process_time)
+    bare, _ = best_of(lambda: simulate(paper, record=False), n=15, clock=time.process_time)
     n_on = len({tr.uav_id for tr in res.transitions if tr.mode == "ON_CIRCLE"})
     print(f"paper scenario (10 UAVs, dt {paper.sim.dt_s} s): {wall:.3f} s wall, {cpu:.3f} s CPU for "
           f"{res.t_end_s:.0f} s simulated ({res.steps} steps), {n_on}/10 on circle: "
