@@ -72,7 +72,8 @@ class ArrivalRules:
         """Rule 10's second kind: ``j`` is committed to a final approach whose arrival point is behind
         ours by ``_join_back_rad`` at least, and we stay within half a turn ahead of all it still has
         to fly, for as long as it can take to fly it. The whole of a final approach still to fly lies
-        within the arrival offset (``psi``'s polar angle) ahead of where the UAV is now (README rule 10)."""
+        between the UAV's polar angle now and ``arrival_offset_rad`` (the polar angle from an FCP to
+        its arrival point) more (README rule 10)."""
         if j.mode is not Mode.FINAL_APPROACH:
             return False
         p = self.p
