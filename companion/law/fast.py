@@ -99,7 +99,6 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         pad = (0.25 * params.l_a_m + s) / r_o
         self._predict_rad = params.clearance_rad + 2.0 * pad
         self._pad_rad = pad
-        self._margin_m = 0.0
         self._ahead: tuple[float, float, float] | None = None
         self._heard: Sequence[PeerState] = ()
         self._xy = (0.0, 0.0)
@@ -346,20 +345,20 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
                   margin_m: float) -> tuple[list[int], tuple[int, ...]]:
         """What the yielding rule says of a corridor from ``(ax, ay)``, the memory left alone: the
         peers we must yield to, and the peers we would follow (rule 4; none when blocked)."""
-        self._follow: list[int] = []
-        self._margin_m = margin_m      # a UAV already yielding: the exemptions too want the hysteresis more
-        out = super().yielding_to(ax, ay, seen, margin_m)
-        return out, (tuple(self._follow) if not out else ())
+        out, exempt = self._scan(ax, ay, seen, margin_m)
+        return out, (tuple(i for i, which in exempt if which == "follow") if not out else ())
 
-    def _exempt(self, ax: float, ay: float, j: PeerState) -> bool:
+    def _exempt(self, ax: float, ay: float, j: PeerState, margin_m: float) -> str:
         """Rules 4-6: a peer followed on the corridor, one predicted to pass clear, or one looping on a
-        circle our path keeps clear of does not block."""
-        if self._followable(ax, ay, j):
-            self._follow.append(j.uav_id)
-            return True
-        return self._passes_clear(ax, ay, j) or self._clear_of_loiter(ax, ay, j)
+        circle our path keeps clear of does not block. A UAV already yielding (``margin_m``, the
+        hysteresis) wants it of the exemptions too."""
+        if self._followable(ax, ay, j, margin_m):
+            return "follow"
+        if self._passes_clear(ax, ay, j, margin_m):
+            return "passes"
+        return "clear of its circle" if self._clear_of_loiter(ax, ay, j, margin_m) else ""
 
-    def _followable(self, ax: float, ay: float, j: PeerState) -> bool:
+    def _followable(self, ax: float, ay: float, j: PeerState, margin_m: float = 0.0) -> bool:
         """Rule 4: j flies straight in on its own radial line (cruise, heading within
         ``_FOLLOW_HEADING_RAD`` of inbound, or its final approach) nearer the centre than us by at
         least the follow gap, widened for the angle between the two radial lines, so that two
@@ -379,7 +378,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
             return False
         # two right loops begun at anchors this far apart: their centres, R_l to the right of headings
         # ``spread`` apart, are at most 2 R_l sin(spread / 2) nearer than the anchors
-        need = self._follow_gap_m + 2.0 * self.p.r_l_m * math.sin(0.5 * spread) + self._margin_m
+        need = self._follow_gap_m + 2.0 * self.p.r_l_m * math.sin(0.5 * spread) + margin_m
         return d_me - d_j >= need and math.hypot(j.x_m - ax, j.y_m - ay) >= need
 
     # ------------------------------------------------------------------ commands

@@ -78,7 +78,7 @@ class FastPredictions:
         return [(0.0, t_dp, x, y, ux * v, uy * v, 0.0, 2.0 * p.r_l_m),
                 (t_dp, t_f, x + ux * v * t_dp, y + uy * v * t_dp, ux * v, uy * v, 0.0, 0.0), arc]
 
-    def _passes_clear(self, ax: float, ay: float, j: PeerState) -> bool:
+    def _passes_clear(self, ax: float, ay: float, j: PeerState, margin_m: float = 0.0) -> bool:
         """Rule 5: j flies straight in (cruise or final approach) and, at the speeds both fly now, the
         two stay apart by s and the hysteresis, and so do the loops either may still begin (before
         its Decision Point each occupies the right loop it would begin: :meth:`_shapes`; none in a
@@ -86,7 +86,7 @@ class FastPredictions:
         re-made every tick, and should a speed change or a loop break it, the paper's rule takes
         over while the two are still that far apart, so any loop then begun is clear of the other
         by s. Leaving a loop (not yet cruising), we are predicted at our loop speed and at v_max, the
-        cruise we leave into; a UAV already yielding adds the hysteresis (``_margin_m``)."""
+        cruise we leave into; a UAV already yielding adds the hysteresis (``margin_m``)."""
         if j.mode is not Mode.CRUISE and j.mode is not Mode.FINAL_APPROACH:
             return False
         if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.v_mps)):
@@ -98,11 +98,11 @@ class FastPredictions:
         fa = j.mode is Mode.FINAL_APPROACH
         theirs = self._track(j.x_m, j.y_m, j.v_mps, fa, fa and d_j <= p.d_fcp_m + 1.0, j.theta_rad)
         their_shapes = [self._shapes(bvx, bvy, br, be) for (_, _, _, _, bvx, bvy, br, be) in theirs]
-        if not self._apart_tracks(self._mine(ax, ay, self._own_v), theirs, their_shapes):
+        if not self._apart_tracks(self._mine(ax, ay, self._own_v), theirs, their_shapes, margin_m):
             return False
         # deciding to leave a loop: the cruise it leaves into may be as fast as v_max
         return self.m.mode is Mode.CRUISE or self._own_v >= self._v_max or \
-            self._apart_tracks(self._mine(ax, ay, self._v_max), theirs, their_shapes)
+            self._apart_tracks(self._mine(ax, ay, self._v_max), theirs, their_shapes, margin_m)
 
     def _mine(self, ax: float, ay: float, v: float) -> list[tuple]:
         """Our track from ``(ax, ay)`` at ``v``; when rule 7 asks (``_ahead``: the circle we would fly
@@ -114,10 +114,10 @@ class FastPredictions:
         return [(0.0, t_lp, cx, cy, 0.0, 0.0, self.p.r_l_m, 0.0)] + \
             [(a0 + t_lp, a1 + t_lp, x0, y0, vx, vy, r, e) for (a0, a1, x0, y0, vx, vy, r, e) in track]
 
-    def _apart_tracks(self, mine: list[tuple], theirs: list[tuple], their_shapes: list[list]) -> bool:
+    def _apart_tracks(self, mine: list[tuple], theirs: list[tuple], their_shapes: list[list], margin_m: float) -> bool:
         """Do our track and j's (:meth:`_track`), and the loops either may begin, stay apart by s and
         the hysteresis?"""
-        base = self.p.safety_distance_m + self._hyst_m + self._margin_m
+        base = self.p.safety_distance_m + self._hyst_m + margin_m
         for (a0, a1, ax0, ay0, avx, avy, ar, ae) in mine:
             sa = self._shapes(avx, avy, ar, ae)
             for (b0, b1, bx0, by0, bvx, bvy, br, be), sb in zip(theirs, their_shapes):
@@ -166,7 +166,7 @@ class FastPredictions:
         on = [c for c in cands if abs(math.hypot(j.anchor_x_m - c[0], j.anchor_y_m - c[1]) - r_l) < 0.05 * r_l]
         return on if len(on) == 1 else cands
 
-    def _clear_of_loiter(self, ax: float, ay: float, j: PeerState) -> bool:
+    def _clear_of_loiter(self, ax: float, ay: float, j: PeerState, margin_m: float = 0.0) -> bool:
         """Rule 6: j loops on a loiter circle (initial loiter or collision avoidance) and our whole
         path to the circle stays clear of that circle by s, and so does any loop we may begin (before
         our Decision Point a right loop: a disc of R_l centred R_l to the right of our path; none
@@ -187,7 +187,7 @@ class FastPredictions:
         dp = (ax * self._d_dp_m / d, ay * self._d_dp_m / d)
         fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
         arc = self._line_arc_disc(ax / d, ay / d)      # our final arc
-        base = r_l + p.safety_distance_m + self._hyst_m + self._margin_m
+        base = r_l + p.safety_distance_m + self._hyst_m + margin_m
         # a loop we begin before our DP is a right loop: its circle's centre R_l to the right of our path
         rx, ry = -ay / d * r_l, ax / d * r_l
         for cx, cy in self._loiter_centres(j):

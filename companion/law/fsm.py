@@ -312,39 +312,42 @@ class CoordinationLaw(CircleFlight):
     # ------------------------------------------------------------------ the rules
 
     def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
-        """Ids of the visible peers this UAV must yield to, its corridor starting at ``(ax, ay)``.
+        """Ids of the visible peers this UAV must yield to, its corridor starting at ``(ax, ay)``: j blocks
+        us when its safety circle meets our corridor; we yield when the block is one-sided (our safety
+        circle is not on j's corridor) or mutual and j has priority. Peers on the circle are the
+        clearance rule's business, not this one's."""
+        return self._scan(ax, ay, seen, margin_m)[0]
 
-        Peer j blocks us when its safety circle meets our corridor; we yield when the block is
-        one-sided (our safety circle is not on j's corridor) or mutual and j has priority.
-        Peers on the circle are the clearance rule's business, not this one's.
-        """
+    def _scan(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float) -> tuple[list[int], list[tuple[int, str]]]:
+        """The blockers, and the peers an exemption let pass near our corridor (``(id, which)``)."""
+        out, exempt = [], []      # type: list[int], list[tuple[int, str]]
         if not seen:
-            return []       # (most cruise ticks: nobody in view)
+            return out, exempt       # (most cruise ticks: nobody in view)
         d_fcp = self.p.d_fcp_m
         thr = self._block_m + margin_m
         mine = corridor_segment(ax, ay, d_fcp)
         my_key = None
-        out = []
         for j in seen:
             if j.mode is _ON_CIRCLE:
                 continue
             jx, jy = j.anchor_x_m, j.anchor_y_m
-            if not (math.isfinite(jx) and math.isfinite(jy)):
+            if not (math.isfinite(jx) and math.isfinite(jy)) or dist_point_segment(jx, jy, *mine) >= thr:
                 continue
-            if dist_point_segment(jx, jy, *mine) >= thr or self._exempt(ax, ay, j):
+            which = self._exempt(ax, ay, j, margin_m)
+            if which:
+                exempt.append((j.uav_id, which))
                 continue
-            theirs = corridor_segment(jx, jy, d_fcp)
-            if dist_point_segment(ax, ay, *theirs) < thr:
+            if dist_point_segment(ax, ay, *corridor_segment(jx, jy, d_fcp)) < thr:    # on j's corridor too
                 if my_key is None:
                     my_key = priority_key(ax, ay, self.uav_id, self.p.coordination.doc_tie_m)
                 if priority_key(jx, jy, j.uav_id, self.p.coordination.doc_tie_m) > my_key:
                     continue  # mutual block and we have priority: j yields
             out.append(j.uav_id)
-        return out
+        return out, exempt
 
-    def _exempt(self, ax: float, ay: float, j: PeerState) -> bool:
-        """A peer near our corridor that does not block anyway (the paper's rule: none; fast's rules 4-6)."""
-        return False
+    def _exempt(self, ax: float, ay: float, j: PeerState, margin_m: float) -> str:
+        """Why a peer near our corridor does not block after all; "" when it does (always, in the paper)."""
+        return ""
 
     def clearance(self, alpha_arr: float, seen: Sequence[PeerState]) -> tuple[list[int], str]:
         """The Decision Point's clearance rule: the peers that refuse us, and a note of any the
