@@ -30,6 +30,11 @@ def pass_gap(params: LawParams, v_arc_mps: float, d_dp_m: float) -> tuple[float 
     return need, max(0.0, (v_peer * path / (v_arc_mps + w) - need) / params.circle.radius_m)
 
 
+def approach_left_m(params: LawParams, x_m: float, y_m: float) -> float:
+    """The final approach still to fly from ``(x_m, y_m)`` on its radial line: in to the FCP, then ``l_a``."""
+    return max(0.0, math.hypot(x_m, y_m) - params.d_fcp_m) + params.l_a_m
+
+
 def behind_reach(params: LawParams, path_m: float) -> float | None:
     """Rule 10: how far (straight) from our arrival point a peer must be now for it surely not to come
     within ``s + h`` of us before we are there, ``path_m`` on: it at its fastest (``v_max`` plus the
@@ -80,8 +85,7 @@ class ArrivalRules:
         back = wrap_2pi(alpha_arr - math.atan2(j.y_m, j.x_m))
         if back - p.arrival_offset_rad < self._join_back_rad:
             return False
-        path_j = max(0.0, math.hypot(j.x_m, j.y_m) - p.d_fcp_m) + p.l_a_m
-        return back + self._speed_ratio * path_j / p.circle.radius_m <= math.pi
+        return back + self._speed_ratio * approach_left_m(p, j.x_m, j.y_m) / p.circle.radius_m <= math.pi
 
     def clearance(self, alpha_arr: float, seen: list[PeerState]) -> tuple[list[int], str]:
         """The Decision Point's clearance rule, the paper's arc, less the peers on the circle that rule 9
@@ -96,7 +100,7 @@ class ArrivalRules:
             return out, ""
         p = self.p
         x, y = self._xy
-        path = max(0.0, math.hypot(x, y) - p.d_fcp_m) + p.l_a_m
+        path = approach_left_m(p, x, y)
         r_o = p.circle.radius_m
         on = [j for j in seen if j.uav_id in out and j.mode is Mode.ON_CIRCLE]
         through: list[int] = []

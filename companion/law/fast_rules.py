@@ -208,9 +208,9 @@ class FastPredictions:
         moving at omega_c; ``from when`` (s from now) is 0 for a peer on the circle or committed (its
         polar angle or slot), and for a peer cruising in, the time it reaches its own Decision Point
         (its slot as it would get it at its speed now). ``on the circle`` (rules 9 and 10 may pass it)
-        for a committed peer too: by the time we reach our Decision Point it mostly is. The peers in detection range (the paper's
-        limited detection), or out to ``fast_traffic_reach`` detection ranges where the radio carries
-        that far: the speed is an optimisation, never a safety gate, and every other rule (the DP's
+        for a committed peer too: by the time we reach our Decision Point it mostly is. The peers in
+        detection range (the paper's limited detection), or out to ``fast_traffic_reach`` detection
+        ranges where the radio carries that far: the speed is an optimisation, never a safety gate, and every other rule (the DP's
         clearance rule among them) sees only the detection range."""
         out = []
         p = self.p
