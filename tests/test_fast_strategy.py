@@ -100,18 +100,31 @@ def test_a_uav_the_paper_refuses_at_the_decision_point_chooses_its_speed_instead
 
 def test_a_left_turn_is_refused_next_to_a_peer():
     """Two UAVs side by side, both facing away from the centre: alone each would turn left, but the
-    left circle of the inner one would come within 2 R_l + s of the outer one's circles."""
+    left circle of the inner one would come within 2 R_l + s of the outer one's circles. Rule 2 is
+    asked again every tick: a left turn it takes later keeps that gap from both circles through the
+    peer's pose then."""
     p = _params("fast")
     alone = [UavStart(1, 3000.0, 0.0, math.radians(100.0))]
     res, _ = _fly(alone, "fast")
-    assert any("left turn" in t.reason for t in res.transitions if t.uav_id == 1)
+    first = [t for t in res.transitions if t.uav_id == 1 and "left turn" in t.reason]
+    assert first and first[0].t_s < 1.5
     # a peer 3 R_l to its left, same heading: Assumption 1 holds, but its right circle is R_l from
     # our left circle's centre
     th = math.radians(100.0)
     d = 3.0 * p.r_l_m
     pair = [UavStart(1, 3000.0, 0.0, th), UavStart(2, 3000.0 - d * math.sin(th), d * math.cos(th), th)]
     res, _ = _fly(pair, "fast")
-    assert not any("left turn" in t.reason for t in res.transitions if t.uav_id == 1)
+    sc = make_scenario("pair", p, pair, dt_s=0.1, t_max_s=4000.0, settle_s=0.0)
+    res = simulate(sc, record=True, sample_s=0.1)
+    left = [t for t in res.transitions if t.uav_id == 1 and "left turn" in t.reason]
+    assert all(t.t_s > 1.5 for t in left)
+    for t in left:
+        rows = {r[1]: r for r in res.rows if abs(r[0] - t.t_s) < 0.05}
+        me, j = rows[1], rows[2]
+        cl = left_loiter_centre(me[2], me[3], me[4], p.r_l_m)
+        for side in (1.0, -1.0):
+            cj = (j[2] + side * p.r_l_m * math.sin(j[4]), j[3] - side * p.r_l_m * math.cos(j[4]))
+            assert math.dist(cl, cj) >= CoordinationLaw(1, p)._circle_clear_m - 1.0
 
 
 def test_left_loiter_geometry():
@@ -329,8 +342,8 @@ def test_rule_7_turns_out_only_onto_a_clear_shorter_circle_with_a_free_corridor(
     cl = left_loiter_centre(x, y, th, r_l)
     assert (m.loiter_cx, m.loiter_cy) == pytest.approx(cl)
     assert (m.anchor_x, m.anchor_y) == pytest.approx(left_leave_point(*cl, r_l))
-    # too early (still heading in) or too late (the loop's rest is the shorter way): no
-    for turned in (0.5 * p.coordination.leave_tolerance_rad, math.pi - 0.3):
+    # too early (still heading in) or too late (the centre straight behind, less than 0.05 rad off): no
+    for turned in (0.5 * p.coordination.leave_tolerance_rad, math.pi - 0.1):
         law = CoordinationLaw(1, p)
         x, y, th = _looping(law, turned)
         law._peers = ()
@@ -398,12 +411,20 @@ def test_fast_traffic_reach_below_one_is_a_one_line_error():
     assert "coordination.fast_traffic_reach" in str(e.value) and "\n" not in str(e.value)
 
 
-def test_a_clearance_loop_surely_refused_at_its_next_pass_is_timed_for_a_slot_further_on():
+def test_a_clearance_loop_surely_refused_at_its_next_pass_is_timed_for_a_slot_further_on(monkeypatch):
     """Campaign case 8479 (3 UAVs, R_o / R_l = 2.1): a loop at the Decision Point takes about half the
     circle's period, and the two UAVs on the circle are about half a circle apart, so every pass
     brought one of them into UAV 2's clearance arc: five refusals and 811.8 s, 10.3 times the bound.
     When the clearance rule will refuse it at the next pass at every loop speed, the loop is timed
-    for a slot one or two loops on."""
+    for a slot one or two loops on. Rule 2 is asked here only at one second, as when the case was
+    found: asked every tick, UAV 3 turns left at 14 s and UAV 2 then meets no refusal at all."""
+    once = FastLaw._choose_turn
+
+    def at_one_second(self, *args):
+        switched = once(self, *args)
+        self.m.turn_chosen = True
+        return switched
+    monkeypatch.setattr(FastLaw, "_choose_turn", at_one_second)
     p = _campaign_params(29.591843165568097, 0.07095689069290922, 1081.143349934782, 1.881612863770032,
                          17.920206980022968)
     starts = [UavStart(1, 2005.5716294222905, 3083.3419162934406, -1.9293522697520755),

@@ -7,12 +7,12 @@ gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no
 1. **Speed.** Straight legs at ``v_max`` (or slower, rules 3-4); loiters and the final arc, still
    ground circles of radius ``R_l``, at ``v_arc = min(v_max, fast_arc_turn_fraction * omega_max * R_l)``
    (never below ``v_c``).
-2. **The shorter start turn.** One second after its start (the peers' messages are in) a UAV in its
-   initial loiter switches to the *left* loiter circle through its pose when that reaches the
-   radial line to the centre sooner, keeps the circle's safety margin, stays ``2 R_l + s`` (centre
-   to centre) from both loiter circles through every visible peer's pose and ``3 R_l + s`` from the
-   path of every peer flying in. Its anchor is then that circle's Leave Point. A UAV that started
-   facing the centre just past its Leave Point leaves from where it is then, as from a Leave Point.
+2. **The shorter start turn.** From a second after its start (the peers' messages are in) until it
+   leaves, a UAV in its initial right loiter switches to the *left* circle through its pose once that
+   reaches the radial line sooner, keeps the circle's margin, stays ``2 R_l + s`` (centre to centre)
+   from both circles through every visible peer's pose and ``3 R_l + s`` from the path of every peer
+   flying in; its anchor is then that circle's Leave Point. A UAV that started facing the centre
+   just past its Leave Point leaves from where it is then, as from a Leave Point.
 3. **Speed for a free slot.** In cruise the fastest speed in ``[v_min, v_max]`` at which the
    clearance rule, predicted at the Decision Point from the peers' slots (moving at ``omega_c``),
    will be free, with the guard free ahead at arrival; in a clearance loop at the DP, the fastest
@@ -27,7 +27,7 @@ gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no
 7. **Out of a loop by the other circle.** Looping for a blocked corridor, a UAV turns onto the other
    loiter circle through its pose once the corridor from that circle's Leave Point is free, the way
    is shorter and the circle passes rule 2's tests; it decides again at that Leave Point. At most
-   once a loop.
+   once a quarter loop.
 8. **Steer for a free slot.** Out of sight of every peer that takes corridor decisions, a cruise
    no speed serves flies a fixed offset from inbound (a spiral) that meets a free slot.
 9. **Through behind a peer leaving the arrival point.** At the Decision Point, a peer on the circle
@@ -63,6 +63,9 @@ _FOLLOW_SPREAD_RAD = 0.6
 _FOLLOW_HEADING_RAD = 0.3
 #: rule 7's reason as it turns out of a loop (a transition within the loop, not a new one)
 TURN_OUT_REASON = "corridor free from the other circle: turning out of the loop"
+#: rule 7 turns out at most once this many loops (s-turns by the Leave Point, not every few ticks),
+#: and only while the centre is on the side it turns to by less than the angle (rad; pi: behind)
+_TURN_OUT_EVERY_LOOPS, _TURN_OUT_LATEST_RAD = 0.25, math.pi - 0.05
 
 
 @dataclass
@@ -70,12 +73,12 @@ class FastMemory(Memory):
     """The paper law's memory plus what the fast rules keep."""
 
     ccw: bool = False              # the loiter circle being flown turns left (counter-clockwise)
-    turn_chosen: bool = False      # the start turn's side is decided
+    turn_chosen: bool = False      # the start turn's side is decided (switched left, or left the loiter)
     facing: bool = False           # started facing the centre, just past the Leave Point (rule 2)
     t_start: float = NAN
     following: tuple[int, ...] = ()
     exit_turn: bool = False        # turning out of a corridor loop on the other circle (rule 7)
-    t_turned_out: float = -math.inf  # when rule 7 last reached its Leave Point (once a loop: no chatter)
+    t_turned_out: float = -math.inf  # when rule 7 last reached its Leave Point (no chatter: _TURN_OUT_EVERY_LOOPS)
 
 
 class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
@@ -85,8 +88,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         super().__init__(uav_id, params)
         self.m = FastMemory()
         a, k = params.airframe, params.coordination
-        self._v_max = a.v_max_mps
-        self._v_min = a.v_min_mps
+        self._v_max, self._v_min = a.v_max_mps, a.v_min_mps
         self._v_arc = max(a.v_c_mps, min(a.v_max_mps, k.fast_arc_turn_fraction * a.omega_max_radps * params.r_l_m))
         self._arc_v = self._v_arc             # the paper's decision (fsm._decide) dates the slot at this speed
         s = params.safety_distance_m
@@ -97,17 +99,15 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         self._ahead_rad = self._guard_m / r_o
         # prediction margin behind the arrival point: a quarter of the final arc, plus the safety distance
         pad = (0.25 * params.l_a_m + s) / r_o
-        self._predict_rad = params.clearance_rad + 2.0 * pad
-        self._pad_rad = pad
+        self._predict_rad, self._pad_rad = params.clearance_rad + 2.0 * pad, pad
         self._ahead: tuple[float, float, float] | None = None
         self._heard: Sequence[PeerState] = ()
         self._xy = (0.0, 0.0)
         # rules 5 and 6: the disc on the final arc's chord (FCP to arrival point) of the line at angle 0
         f_m, a_x, a_y = params.d_fcp_m, r_o * math.cos(params.arrival_offset_rad), r_o * math.sin(params.arrival_offset_rad)
         self._arc0 = (0.5 * (f_m + a_x), 0.5 * a_y, 0.5 * math.hypot(f_m - a_x, a_y))
-        reach = k.fast_traffic_reach
-        self._traffic_r = None if reach <= 1.0 else reach * params.detection_range_m
-        self._loop_s = TWO_PI * params.r_l_m / self._v_arc
+        self._traffic_r = None if k.fast_traffic_reach <= 1.0 else k.fast_traffic_reach * params.detection_range_m
+        self._turn_out_s = _TURN_OUT_EVERY_LOOPS * TWO_PI * params.r_l_m / self._v_arc   # rule 7's least interval
         # the Decision Point where a loop begun keeps s and the hysteresis from the circle (the paper's: s;
         # a UAV on the circle passed 2.68 m from such a loop, s = 3 m: tools/nmax.py --perturbed 3, N = 31)
         self._d_dp_m = math.sqrt((r_o + params.r_l_m + s + k.block_hysteresis_m) ** 2 - params.r_l_m ** 2)
@@ -183,7 +183,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
                     self._decide(x, y, t_s, self._peers, "the other circle's leave point reached", at_loop_end=True)
                     return self._command(x, y, th, t_s, True)
                 return self._command(x, y, th, t_s, transitioned)
-            if m.ca_cause == "corridor" and t_s - m.t_turned_out >= self._loop_s and self._exit_turn(x, y, th):
+            if m.ca_cause == "corridor" and t_s - m.t_turned_out >= self._turn_out_s and self._exit_turn(x, y, th):
                 return self._command(x, y, th, t_s, True)
             m.turned += dth
             if m.turned >= TWO_PI - self.p.coordination.loop_tolerance_rad:
@@ -228,9 +228,9 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         self.m.facing = self.p.coordination.leave_tolerance_rad < e <= _LEAVE_WINDOW_RAD
 
     def _choose_turn(self, x: float, y: float, th: float, peers: Sequence[PeerState]) -> bool:
-        """Rule 2: switch to the left loiter circle when it is shorter and clear. True if switched."""
+        """Rule 2: switch to the left loiter circle when it is shorter and clear. True if switched. Asked
+        every tick until it switches or leaves: a circle at first too near may be clear later on."""
         m = self.m
-        m.turn_chosen = True
         r_l = self.p.r_l_m
         # the right circle flown so far (its centre fixed since the start) and its Leave Point
         lp_r = leave_point(m.loiter_cx, m.loiter_cy, r_l)
@@ -243,6 +243,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         if not sum(self._via_leave_point_m(th, lp_l, True)) + _TURN_SAVING_M < sum(self._via_leave_point_m(th, lp_r, False)) \
                 or not self._other_circle_clear(cl, x, y, peers):
             return False
+        m.turn_chosen = True
         m.ccw = True
         m.loiter_cx, m.loiter_cy = cl
         m.anchor_x, m.anchor_y = lp_l
@@ -293,7 +294,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         m = self.m
         r_l = self.p.r_l_m
         e = wrap_pi(math.atan2(-y, -x) - th)   # > 0: the centre on our left
-        if not (self.p.coordination.leave_tolerance_rad < (-e if m.ccw else e) < math.pi - _LEAVE_WINDOW_RAD):
+        if not (self.p.coordination.leave_tolerance_rad < (-e if m.ccw else e) < _TURN_OUT_LATEST_RAD):
             return False           # the centre must be on the side we would turn to
         if m.ccw:
             c = right_loiter_centre(x, y, th, r_l)
