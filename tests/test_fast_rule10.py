@@ -22,25 +22,13 @@ def _min_distance(p, v_us, v_peer, behind_m):
     """The ideal final approach from fast's Decision Point (line at angle 0) at ``v_us`` and a peer on the
     circle at ``v_peer`` that starts ``behind_m`` of arc behind the arrival point; their smallest
     distance until we arrive."""
-    r_o, r_l = p.circle.radius_m, p.r_l_m
-    d_dp = CoordinationLaw(2, p)._d_dp_m
-    straight = d_dp - p.d_fcp_m
+    import numpy as np
+    r_o = p.circle.radius_m
     path = _path_m(p)
-    alpha = p.arrival_offset_rad
-    cx, cy = p.d_fcp_m, r_l                      # the final turn's centre (heading west at the FCP)
-    t_end = path / v_us
-    best = math.inf
-    for i in range(4001):
-        t = t_end * i / 4000
-        u = v_us * t
-        if u <= straight:
-            qx, qy = d_dp - u, 0.0
-        else:
-            a = -math.pi / 2 - (u - straight) / r_l
-            qx, qy = cx + r_l * math.cos(a), cy + r_l * math.sin(a)
-        b = alpha - behind_m / r_o + v_peer * t / r_o
-        best = min(best, math.hypot(qx - r_o * math.cos(b), qy - r_o * math.sin(b)))
-    return best
+    t = np.linspace(0.0, path / v_us, 4001)
+    qx, qy = _fa_point(p, path - v_us * t)
+    b = p.arrival_offset_rad - behind_m / r_o + v_peer * t / r_o
+    return float(np.min(np.hypot(qx - r_o * np.cos(b), qy - r_o * np.sin(b))))
 
 
 def _edge_m(p):
