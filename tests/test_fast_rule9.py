@@ -178,3 +178,33 @@ def test_a_clearance_loop_at_the_decision_point_keeps_s_and_the_hysteresis_from_
             inner = math.hypot(law.m.loiter_cx, law.m.loiter_cy) - p.r_l_m
             assert inner >= r_o + p.safety_distance_m + p.coordination.block_hysteresis_m - 1e-6
             assert abs(law.m.loiter_cy - p.r_l_m) < 1e-6     # tangent to the line, on its right (heading west)
+
+
+@pytest.mark.parametrize("mode", [Mode.INITIAL_LOITER, Mode.COLLISION_AVOIDANCE])
+def test_a_refusal_at_a_left_circles_leave_point_inside_the_dp_loops_right_at_the_dp(mode):
+    """A left circle taken by rule 2 (initial loiter) or rule 7 (out of a corridor loop) keeps only
+    ``s`` and the DP tolerance from the circle, and its Leave Point may lie inside fast's Decision
+    Point. Refused there, the UAV loops as at the DP: a right loop tangent to the radial line at the
+    DP, ``s`` and the hysteresis outside the circle. It used to go on round the left circle (campaign
+    case 7730: 1.18 ``s`` from a UAV on the circle, 1.29 ``s`` now)."""
+    for p in (_params(), CASES[1], CASES[3]):
+        r_o, r_l = p.circle.radius_m, p.r_l_m
+        law = CoordinationLaw(2, p)
+        behind = 0.5 * (law._pass_rad + min(law._back_rad, p.clearance_rad)) * r_o
+        b = p.arrival_offset_rad - behind / r_o
+        peer = PeerState(1, r_o * math.cos(b), r_o * math.sin(b), b + math.pi / 2, Mode.ON_CIRCLE, 0.0, 0.0,
+                         float("nan"), p.airframe.v_c_mps)
+        d = p.d_dp_m + 0.2       # the paper's DP, inside fast's: where the left circle's margin is s
+        law.update(OwnState(d + 300.0, 0.0, math.pi, p.airframe.v_c_mps), [], 0.0)
+        m = law.m
+        m.mode, m.ca_cause, m.ccw, m.turn_chosen, m.leave_armed = mode, "corridor", True, True, True
+        m.exit_turn = mode is Mode.COLLISION_AVOIDANCE
+        m.loiter_cx, m.loiter_cy = d, -r_l          # the left circle through (d, 0) heading west
+        m.anchor_x, m.anchor_y, m.line_phi, m.last_theta = d, 0.0, float("nan"), math.pi
+        assert math.hypot(m.loiter_cx, m.loiter_cy) - r_l < r_o + p.safety_distance_m + p.coordination.block_hysteresis_m
+        c = law.update(OwnState(d, 0.0, math.pi, p.airframe.v_c_mps), [peer], 30.0)
+        assert c.mode == Mode.COLLISION_AVOIDANCE and "clearance blocked" in c.reason and m.ca_cause == "clearance"
+        assert not m.ccw and m.line_phi == 0.0
+        inner = math.hypot(m.loiter_cx, m.loiter_cy) - r_l
+        assert inner >= r_o + p.safety_distance_m + p.coordination.block_hysteresis_m - 1e-6
+        assert m.loiter_cy == pytest.approx(r_l)     # on the right of the line, heading west

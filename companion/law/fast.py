@@ -25,9 +25,8 @@ gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no
 6. **Clear of a looping peer's circle.** A looping peer does not block when our whole path, and the
    right loop we may begin on it before our Decision Point, stay clear of its loiter circle by ``s``.
 7. **Out of a loop by the other circle.** Looping for a blocked corridor, a UAV turns onto the other
-   loiter circle through its pose once the corridor from that circle's Leave Point is free, the way
-   is shorter and the circle passes rule 2's tests; it decides again at that Leave Point. At most
-   once a quarter loop.
+   circle through its pose once the corridor from its Leave Point is free, the way is shorter and
+   the circle passes rule 2's tests; it decides again there. At most once a quarter loop.
 8. **Steer for a free slot.** Out of sight of every peer that takes corridor decisions, a cruise
    no speed serves flies a fixed offset from inbound (a spiral) that meets a free slot.
 9. **Through behind a peer leaving the arrival point.** At the Decision Point, a peer on the circle
@@ -324,18 +323,20 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
     # ------------------------------------------------------------------ decisions
 
     def _enter_ca(self, x: float, y: float, cause: str, blockers: list[int], reason: str) -> None:
-        fresh = self.m.mode not in (Mode.INITIAL_LOITER, Mode.COLLISION_AVOIDANCE)
+        m = self.m
+        fresh = m.mode not in (Mode.INITIAL_LOITER, Mode.COLLISION_AVOIDANCE)
+        # a refusal not already looping at the DP: from cruise, or at a Leave Point inside the DP (rule
+        # 2's or 7's circle, a corridor loop's end: those keep only s). It loops tangent to the radial
+        # line, not to the heading (a steered cruise came 0.2 rad off and cut 12 m inside: README 8),
+        # no nearer than the DP, whose loop keeps s and the hysteresis from the circle
+        at_dp = cause == "clearance" and not (m.mode is Mode.COLLISION_AVOIDANCE and m.ca_cause == "clearance")
         super()._enter_ca(x, y, cause, blockers, reason)
-        if fresh:
-            self.m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
-            if cause == "clearance" and math.isfinite(self.m.line_phi):
-                # the DP's loop is tangent to the radial line, not to the heading (a steered cruise came
-                # 0.2 rad off inbound and cut 12 m inside: README 8), and no nearer than the DP, whose
-                # loop keeps s and the hysteresis from the circle, should the refusal come inside it
-                ph = self.m.line_phi
-                d = max(x * math.cos(ph) + y * math.sin(ph), self._d_dp_m)
-                self.m.loiter_cx, self.m.loiter_cy = right_loiter_centre(d * math.cos(ph), d * math.sin(ph),
-                                                                         ph + math.pi, self.p.r_l_m)
+        if fresh or at_dp:
+            m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
+        if at_dp:
+            ph = m.line_phi = m.line_phi if math.isfinite(m.line_phi) else math.atan2(y, x)
+            d = max(x * math.cos(ph) + y * math.sin(ph), self._d_dp_m)
+            m.loiter_cx, m.loiter_cy = right_loiter_centre(d * math.cos(ph), d * math.sin(ph), ph + math.pi, self.p.r_l_m)
 
     def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
         """The paper's yielding rule (its exemptions: :meth:`_exempt`); the peers followed are kept."""
