@@ -72,8 +72,10 @@ class CommandsMixin:
             if now > end:
                 bad = {u: s for u, s in stage.items() if s != "done"}
                 v = self.vehicle(next(iter(bad)))
-                raise HarnessError(f"takeoff timed out after {self.boot_timeout_s:g} s: stages {bad}; "
-                                   f"last messages of UAV {v.uav_id}: {v.statustext[-3:]}")
+                seen = (f"physics released {v.phys.get('rel')}" if v.phys is not None else "no physics truth") + \
+                    (f", relative alt {v.gpi.relative_alt / 1000.0:.1f} m" if v.gpi is not None else ", no position")
+                raise HarnessError(f"takeoff timed out after {self.boot_timeout_s:g} s: stages {bad}; UAV {v.uav_id}: "
+                                   f"{seen}; last messages: {v.statustext[-3:]}")
             for v in self.vehicles:
                 if not v.proc.alive:
                     raise HarnessError(f"arduplane for UAV {v.uav_id} died during takeoff: {v.proc.log_tail()}")
