@@ -113,9 +113,10 @@ def test_a_left_turn_is_refused_next_to_a_peer():
     th = math.radians(100.0)
     d = 3.0 * p.r_l_m
     pair = [UavStart(1, 3000.0, 0.0, th), UavStart(2, 3000.0 - d * math.sin(th), d * math.cos(th), th)]
-    res, _ = _fly(pair, "fast")
-    sc = make_scenario("pair", p, pair, dt_s=0.1, t_max_s=4000.0, settle_s=0.0)
-    res = simulate(sc, record=True, sample_s=0.1)
+    assert satisfies_assumption1(pair, p)
+    res = simulate(make_scenario("pair", p, pair, dt_s=0.1, t_max_s=4000.0, settle_s=0.0), record=True, sample_s=0.1)
+    assert {t.uav_id for t in res.transitions if t.mode == "ON_CIRCLE"} == {1, 2}
+    assert res.violation_steps == 0 and res.bound_violations == 0
     left = [t for t in res.transitions if t.uav_id == 1 and "left turn" in t.reason]
     assert all(t.t_s > 1.5 for t in left)
     for t in left:
