@@ -175,6 +175,25 @@ def test_three_aircraft_with_relay_all_on_circle_no_separation_violation(tmp_pat
 
 
 @needs_arduplane
+def test_a_monitor_that_dies_during_takeoff_fails_the_takeoff_at_once_and_leaves_no_process(tmp_path, monkeypatch):
+    """The takeoff's steps wait on what the monitor thread reads (MAVLink, the physics' truth): with it
+    dead they used to wait out the whole boot timeout (240 s) and report a stage. Now the takeoff
+    raises the monitor's own error, and nothing is left running."""
+    from sitl.ardupilot.swarm_defs import HarnessError
+    from sitl.ardupilot.swarm_monitor import MonitorMixin
+
+    def broken(self, p):
+        raise RuntimeError("injected: a truth message the monitor cannot take")
+    monkeypatch.setattr(MonitorMixin, "_on_phys", broken)
+    sw = swarm_of(scenario(ONE), tmp_path / "out")
+    with pytest.raises(HarnessError, match="monitor failed: RuntimeError.*injected"):
+        sw.__enter__()
+    sitl = sw.sitl
+    assert sitl.vehicles and all(not v.proc.alive for v in sitl.vehicles)
+    assert sitl.physics is not None and sitl.physics.poll() is not None
+
+
+@needs_arduplane
 def test_pilot_selects_loiter_from_a_second_link_companion_disengages(tmp_path):
     with swarm_of(scenario(ONE), tmp_path / "out") as s:
         assert fly_until(s, lambda: engaged(s, 1), 120.0)

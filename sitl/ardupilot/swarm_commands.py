@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import os
 import time
 
@@ -66,13 +67,19 @@ class CommandsMixin:
         params = self.mission_params()
         stage = {v.uav_id: "hb" for v in self.vehicles}
         next_try = {v.uav_id: 0.0 for v in self.vehicles}
+        low_since: dict[int, float] = {}    # released, high by the physics, low by ArduPlane's home: since
         end = time.monotonic() + self.boot_timeout_s
         while any(s != "done" for s in stage.values()):
             now = time.monotonic()
+            if self.error is not None:
+                # the monitor thread (MAVLink and physics truth) died: nothing below would ever advance
+                raise HarnessError(f"takeoff: the MAVLink and truth monitor failed: {self.error!r}") from self.error
             if now > end:
                 bad = {u: s for u, s in stage.items() if s != "done"}
                 v = self.vehicle(next(iter(bad)))
-                seen = (f"physics released {v.phys.get('rel')}" if v.phys is not None else "no physics truth") + \
+                seen = (f"physics released {v.phys.get('rel')} at t {v.phys.get('t')} s, height "
+                        f"{v.phys.get('alt', math.nan) - self._home(sc.uavs[v.index])[2]:.1f} m"
+                        if v.phys is not None else "no physics truth") + \
                     (f", relative alt {v.gpi.relative_alt / 1000.0:.1f} m" if v.gpi is not None else ", no position")
                 raise HarnessError(f"takeoff timed out after {self.boot_timeout_s:g} s: stages {bad}; UAV {v.uav_id}: "
                                    f"{seen}; last messages: {v.statustext[-3:]}")
@@ -129,6 +136,15 @@ class CommandsMixin:
                     if v.phys is not None and v.phys.get("rel") and v.gpi is not None \
                             and v.gpi.relative_alt / 1000.0 > alt - 20.0:
                         stage[v.uav_id] = "done"
+                    elif v.phys is not None and v.phys.get("rel") and v.gpi is not None \
+                            and v.phys["alt"] - self._home(sc.uavs[v.index])[2] > alt - 20.0:
+                        # released and at height by the physics, low by ArduPlane's home for 5 s: the
+                        # home moved back into the air (a guard: not seen here); set it again
+                        since = low_since.setdefault(v.uav_id, now)
+                        if now - since > 5.0:
+                            low_since.pop(v.uav_id)
+                            stage[v.uav_id] = "home"
+                        next_try[v.uav_id] = now + 1.0
                     else:
                         self._control({"cmd": "release", "id": v.uav_id})
                         next_try[v.uav_id] = now + 1.0
