@@ -18,7 +18,7 @@ Schema (keys may be added by other tools; these are never renamed)::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -157,7 +157,10 @@ def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
     seen: set[int] = set()
     for i, u in enumerate(uavs_raw):
         path = f"uavs[{i}]"
-        d = check_keys(path, u, {"id", "x_m", "y_m", "theta_deg", "alt_m"}, {"id", "x_m", "y_m", "theta_deg"})
+        d = check_keys(path, u, {"id", "x_m", "y_m", "theta_deg", "theta_rad", "alt_m"}, {"id", "x_m", "y_m"})
+        if ("theta_deg" in d) == ("theta_rad" in d):
+            raise ConfigError(f"{path}.theta_deg", "give the heading once: theta_deg, or theta_rad" +
+                              (", not both" if "theta_deg" in d else ""), "write theta_deg: 90 (north, ENU)")
         uid = d["id"]
         if isinstance(uid, bool) or not isinstance(uid, int) or not 1 <= uid <= 250:
             raise ConfigError(f"{path}.id", f"must be an integer 1..250 (it becomes the MAVLink sysid), got {uid!r}",
@@ -167,7 +170,8 @@ def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
         seen.add(uid)
         alt = d.get("alt_m")
         uavs.append(UavStart(uid, _coord(f"{path}.x_m", d["x_m"]), _coord(f"{path}.y_m", d["y_m"]),
-                             math.radians(_number(f"{path}.theta_deg", d["theta_deg"])),
+                             math.radians(_number(f"{path}.theta_deg", d["theta_deg"])) if "theta_deg" in d
+                             else _number(f"{path}.theta_rad", d["theta_rad"]),
                              None if alt is None else _positive(f"{path}.alt_m", alt)))
     return Scenario(name, params, tuple(uavs), sim, origin, wind, mission_alt, raw)
 
@@ -183,24 +187,39 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     return parse_scenario(read_yaml(path, "a scenario YAML file"), str(path))
 
 
+def _heading(theta_rad: float) -> dict:
+    """``theta_deg`` when some float reads back (``math.radians``) as exactly ``theta_rad``, else
+    ``theta_rad``: a dumped swarm flies as the original, bit for bit."""
+    d = up = down = math.degrees(theta_rad)
+    for _ in range(4):
+        for c in (up, down):
+            if math.radians(c) == theta_rad:
+                return {"theta_deg": c}
+        up, down = math.nextafter(up, math.inf), math.nextafter(down, -math.inf)
+    return {"theta_rad": theta_rad} if math.radians(d) != theta_rad else {"theta_deg": d}
+
+
 def dump_scenario_dict(name: str, params: LawParams, starts: list[UavStart], dt_s: float = 0.05,
-                       t_max_s: float = 4000.0) -> dict:
-    """The schema's mapping for generated scenarios (tools and tests write these)."""
+                       t_max_s: float = 4000.0, settle_s: float | None = None, sample_s: float | None = None) -> dict:
+    """The schema's mapping for generated scenarios (tools, tests and ``orbit campaign --scenario-of``
+    write these): every coordination setting that is not the default, headings that read back exact."""
     a, c = params.airframe, params.circle
     k = params.coordination
     coord = {"clearance_c": k.clearance_c}
-    if k.safety_distance_m is not None:
-        coord["safety_distance_m"] = k.safety_distance_m
-    if k.detection_range_m is not None:
-        coord["detection_range_m"] = k.detection_range_m
+    for f in fields(k):
+        v = getattr(k, f.name)
+        if f.name != "clearance_c" and v is not None and v != f.default:
+            coord[f.name] = v
+    sim = {"dt_s": dt_s, "t_max_s": t_max_s, **({"settle_s": settle_s} if settle_s is not None else {}),
+           **({"sample_s": sample_s} if sample_s is not None else {})}
     return {
         "name": name,
         "circle": {"center_m": list(c.center_m), "radius_m": c.radius_m},
         "airframe": {"v_c_mps": a.v_c_mps, "v_min_mps": a.v_min_mps, "v_max_mps": a.v_max_mps,
                      "omega_max_radps": a.omega_max_radps, "r_uav_m": a.r_uav_m},
         "coordination": coord,
-        "sim": {"dt_s": dt_s, "t_max_s": t_max_s},
-        "uavs": [{"id": u.id, "x_m": u.x_m, "y_m": u.y_m, "theta_deg": math.degrees(u.theta_rad)} for u in starts],
+        "sim": sim,
+        "uavs": [{"id": u.id, "x_m": u.x_m, "y_m": u.y_m, **_heading(u.theta_rad)} for u in starts],
     }
 
 

@@ -52,26 +52,51 @@ from .campaign_spec import (COLUMNS, PARAM_DEFAULTS, RUN_DEFAULTS, Spec, capacit
                             make_spec)  # noqa: F401
 
 
-def run_case(case: dict) -> dict:
-    """Fly one case and check it; never raises (an error is a row with status 'error')."""
+def case_scenario(case: dict):
+    """The swarm a case flies: ``(scenario, bound, loop_s)``, ``t_max`` as the run's (below)."""
     from sitl.bound import swarm_bound
     from sitl.generate import make_scenario, random_starts
+    p = law_params(case)
+    a = p.airframe
+    starts = random_starts(case["n"], p, seed=case["seed"])
+    dt = case["dt_turn_rad"] / a.omega_max_radps
+    loop_s = 2.0 * math.pi / a.omega_max_radps
+    sc0 = make_scenario(f"case-{case['case']}", p, starts, dt_s=dt, t_max_s=1.0)
+    bound = swarm_bound(sc0)
+    t_max = max(case["t_max_s"], 6.0 * bound.swarm_s + 40.0 * loop_s)
+    return make_scenario(sc0.name, p, starts, dt_s=dt, t_max_s=t_max, settle_s=case["settle_s"]), bound, loop_s
+
+
+def write_case(case: dict, out: Path) -> int:
+    """``--scenario-of``: the case's swarm as a scenario file that ``orbit simulate`` flies as the
+    campaign did (the same law settings, starts, step and ``t_max``; plots and trajectory besides,
+    sampled every step)."""
+    import yaml
+    from companion.scenario import dump_scenario_dict
+    sc, bound, _ = case_scenario(case)
+    # sampled every step: the summary's times are the transitions' own, as in the campaign's row
+    data = dump_scenario_dict(sc.name, sc.params, list(sc.uavs), sc.sim.dt_s, sc.sim.t_max_s, sc.sim.settle_s,
+                              sample_s=sc.sim.dt_s)
+    path = out / f"case_{case['case']}.yaml"
+    head = (f"# orbit campaign case {case['case']} (seed {case['seed']}, strategy {sc.params.coordination.strategy}): "
+            f"{len(sc.uavs)} UAVs, Dubins bound {bound.swarm_s:.1f} s\n# orbit simulate {path}\n")
+    path.write_text(head + yaml.safe_dump(data, sort_keys=False))
+    print(f"case {case['case']}: {path} (orbit simulate {path})")
+    return 0
+
+
+def run_case(case: dict) -> dict:
+    """Fly one case and check it; never raises (an error is a row with status 'error')."""
     from sitl.kinematic import simulate
 
     t0 = time.perf_counter()
     row: dict[str, Any] = {k: case.get(k) for k in ("case", "seed", "strategy", "n", "radius_m", "v_c_mps",
                                                       "omega_max_radps", "clearance_c", "safety_distance_m")}
     try:
-        p = law_params(case)
+        sc, bound, loop_s = case_scenario(case)
+        p, starts, dt, t_max = sc.params, list(sc.uavs), sc.sim.dt_s, sc.sim.t_max_s
         a = p.airframe
         row.update(v_min_mps=a.v_min_mps, v_max_mps=a.v_max_mps, r_l_m=p.r_l_m, n_cap=capacity(p))
-        starts = random_starts(case["n"], p, seed=case["seed"])
-        dt = case["dt_turn_rad"] / a.omega_max_radps
-        loop_s = 2.0 * math.pi / a.omega_max_radps
-        sc0 = make_scenario(f"case-{case['case']}", p, starts, dt_s=dt, t_max_s=1.0)
-        bound = swarm_bound(sc0)
-        t_max = max(case["t_max_s"], 6.0 * bound.swarm_s + 40.0 * loop_s)
-        sc = make_scenario(sc0.name, p, starts, dt_s=dt, t_max_s=t_max, settle_s=case["settle_s"])
         res = simulate(sc, record=False)
         joins = {tr.uav_id: tr.t_s for tr in res.transitions if tr.mode == "ON_CIRCLE"}
         converged = len(joins) == case["n"]
@@ -236,6 +261,9 @@ def add_arguments(p) -> None:
                    help="stop after this wall time: cancel the swarms not flown, report those flown")
     p.add_argument("--report", default=None, metavar="RUNS_CSV",
                    help="fly nothing: summarise and plot a runs.csv (or an interrupted runs.partial.csv) into --out")
+    p.add_argument("--scenario-of", dest="scenario_of", type=int, default=None, metavar="CASE",
+                   help="fly nothing: write the swarm of case CASE (a runs.csv row's case, the same spec) as a "
+                        "scenario file, --out/case_CASE.yaml, for orbit simulate")
     p.add_argument("--out", default="out/campaign", help="output directory (default out/campaign)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -285,6 +313,11 @@ def run(args) -> int:
     except ConfigError as exc:
         raise _flagged(exc, args) from None
     from companion.argcheck import out_dir
+    if args.scenario_of is not None:
+        if not 0 <= args.scenario_of < len(cases):
+            raise ConfigError("--scenario-of", f"no case {args.scenario_of}: this spec has cases 0..{len(cases) - 1}",
+                              "give a case of its runs.csv, with the campaign's own flags")
+        return write_case(cases[args.scenario_of], out_dir(args.out, "--out"))
     out = out_dir(args.out, "--out")
     console = Console(stderr=True)
     t0 = time.perf_counter()

@@ -13,8 +13,8 @@ def add_arguments(s) -> None:
     s.add_argument("scenario", nargs="?", default=None,
                    help="scenario YAML (default: the bundled paper scenario, 10 UAVs)")
     s.add_argument("--out", default="out/simulate", help="output directory (default out/simulate)")
-    s.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=0.5,
-                   help="trajectory sample period, s (default 0.5)")
+    s.add_argument("--sample-s", type=real(0, 1000, lo_open=True, example="0.5"), default=None,
+                   help="trajectory sample period, s (default: the scenario's sim.sample_s, 0.5 if unset)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -37,7 +37,7 @@ def run(args) -> int:
         def progress(t_s, n_on):
             prog.update(t_s, f"{n_on}/{n} on circle")
 
-        res = simulate(scenario, sample_s=args.sample_s, progress=progress)
+        res = simulate(scenario, sample_s=args.sample_s or scenario.sim.sample_s, progress=progress)
     summary = summarize(res.rows, scenario.params, bound_violations=res.bound_violations,
                         min_sep=(res.min_sep_m, res.min_sep_t_s, res.min_sep_pair),
                         violation_steps=res.violation_steps, t_end_s=res.t_end_s)

@@ -49,6 +49,29 @@ def test_a_random_campaign_flies_checks_and_scores_every_swarm(tmp_path, capsys)
     assert again["ratio_median"] == pytest.approx(summary["ratio_median"], rel=1e-5)
 
 
+def test_a_case_written_as_a_scenario_flies_in_orbit_simulate_as_it_flew_in_the_campaign(tmp_path, capsys):
+    """``--scenario-of K`` writes case K's swarm (law settings, starts, step, t_max) as a scenario file;
+    the real ``orbit simulate`` flies it to the campaign row's figures, bit for bit (headings included:
+    a heading degrees cannot carry exactly is written in radians)."""
+    spec = ["--runs", "8", "--seed", "3", "--n", "3-6", "--strategy", "fast", "--quiet"]
+    assert main(["campaign", *spec, "--no-plots", "--out", str(tmp_path / "c")]) in (0, 1)
+    rows = {int(r["case"]): r for r in _rows(tmp_path / "c")}
+    worst = max((k for k in rows if rows[k]["ratio"]), key=lambda k: float(rows[k]["ratio"]))
+    assert main(["campaign", *spec, "--scenario-of", str(worst), "--out", str(tmp_path / "x")]) == 0
+    path = tmp_path / "x" / f"case_{worst}.yaml"
+    assert str(path) in capsys.readouterr().out
+    text = path.read_text()
+    assert "strategy: fast" in text and f"orbit simulate {path}" in text
+    assert main(["simulate", str(path), "--no-plots", "--quiet", "--out", str(tmp_path / "s")]) == 0
+    run = json.loads((tmp_path / "s" / "summary.json").read_text())["run"]
+    r = rows[worst]
+    assert run["n_uav"] == int(r["n"]) and run["converged"]
+    ons = {u["id"]: u["t_on_circle_s"] for u in json.loads((tmp_path / "s" / "summary.json").read_text())["uavs"]}
+    assert run["t_all_on_circle_s"] == pytest.approx(float(r["t_all_s"]), abs=1e-3)     # (the row: 3 decimals)
+    assert max(ons, key=ons.get) == int(r["last_id"])
+    assert run["min_separation_m"] == pytest.approx(float(r["min_sep_m"]), abs=1e-3)
+
+
 def test_a_time_limit_stops_the_campaign_and_reports_what_was_flown(tmp_path):
     out = tmp_path / "t"
     rc = main(["campaign", "--runs", "40", "--seed", "2", "--n", "2-3", "--workers", "2", "--time-limit-s", "0.01",
@@ -94,6 +117,7 @@ def test_a_yaml_sweep_flies_every_combination(tmp_path):
     (["--time-limit-s", "-5"], "--time-limit-s"),
     (["--safety-distance-m", "2"], "--safety-distance-m"),     # below 2 r_uav: no valid law
     (["--fast-traffic-reach", "0.5"], "--fast-traffic-reach"),  # rule 3 never sees less than the detection range
+    (["--scenario-of", "3"], "--scenario-of"),                  # the 3 runs are cases 0..2
     (["--n", "12", "--radius-m", "300", "--clearance-c", "3", "--v-c-mps", "10", "--omega-max-radps", "0.1"], "--n"),   # more than the circle can take
 ])
 def test_bad_input_is_one_line_naming_the_flag_exit_2_nothing_flown(tmp_path, capsys, argv, flag):

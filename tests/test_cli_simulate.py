@@ -73,6 +73,8 @@ def test_that_a_run_that_does_not_converge_exits_1(tmp_path):
      "airframe.omega_max_radps"),
     ({"coordination": {"clearance_c": 2.0, "safety_margin": 5}}, "coordination.safety_margin"),
     ({"uavs": [{"id": 1, "x_m": 0, "y_m": 0}]}, "uavs[0].theta_deg"),
+    ({"uavs": [{"id": 1, "x_m": 0, "y_m": 0, "theta_deg": 90, "theta_rad": 1.5708}]}, "uavs[0].theta_deg"),
+    ({"uavs": [{"id": 1, "x_m": 0, "y_m": 0, "theta_rad": "north"}]}, "uavs[0].theta_rad"),
     ({"uavs": [{"id": 1, "x_m": 0, "y_m": 0, "theta_deg": 0}, {"id": 1, "x_m": 9, "y_m": 0, "theta_deg": 0}]},
      "uavs[1].id"),
     ({"sim": {"dt_s": 0}}, "sim.dt_s"),
