@@ -203,6 +203,11 @@ class Companion(TickMixin):
         elif kind == "ready":
             self.phase = Phase.STANDBY
             self.say("ready" if self.ap.kind == "ardupilot" else f"ready ({x.firmware})")
+            if not x.speed_commandable and self.cfg.params.coordination.strategy == "fast":
+                # PX4 fixed-wing OFFBOARD flies its trim airspeed: fast's speed rules are logged, not flown
+                self.logs.decision(self.t_ap, "warning", None, "strategy fast: this autopilot flies its trim "
+                                   "airspeed, not the law's speeds (fast's rules 1, 3 and 4 are logged, not flown)")
+                self.say("warning: fast's speeds are not flown here", SEVERITY_WARNING)
         elif kind == "stale" and self.phase is Phase.ENGAGED:
             self._stalled(x)
         elif kind == "reboot":

@@ -522,7 +522,7 @@ def test_autopilot_type_is_validated_in_one_line(tmp_path):
     assert len(line.splitlines()) == 1 and "vehicles[0].autopilot_type" in line and "ardupilot" in line
 
 
-def _px4_swarm(out: Path, *extra: str) -> tuple[int, dict]:
+def _px4_swarm(out: Path, *extra: str) -> dict:
     """``orbit demo --autopilot px4`` on the bundled 3-UAV PX4 scenario (plus the loiters' radius
     errors), flown again once on fresh PX4s after a PX4 SITL fault (see _px4_fault_retry); checked
     converged with no sample below the safety distance."""
@@ -542,8 +542,8 @@ def _px4_swarm(out: Path, *extra: str) -> tuple[int, dict]:
     assert s["samples_below_safety_distance"] == 0 and s["min_separation_m"] >= s["safety_distance_m"]
     assert s["converged"], s
     assert rc == 0
-    assert s["source"] == "px4-sih+companions" and s["loiter_radius_error_max_m"] is not None
-    return rc, s
+    assert s["source"] == "px4-sih+companions"
+    return s
 
 
 @needs_px4
@@ -551,19 +551,22 @@ def test_three_aircraft_swarm_flies_the_fast_strategy_onto_the_circle(tmp_path):
     """``coordination.strategy: fast`` on the real PX4 (offboard through MAVSDK), every companion a
     real process reading the strategy from its swarm file, as on ArduPlane (test_fast_jsbsim)."""
     out = tmp_path / "fast"
-    _, s = _px4_swarm(out, "--strategy", "fast")
+    s = _px4_swarm(out, "--strategy", "fast")
     assert s["strategy"] == "fast"
     assert yaml.safe_load((out / "swarm.yaml").read_text())["coordination"]["strategy"] == "fast"
     for uid in (1, 2, 3):
-        lines = (out / f"uav{uid}" / "decisions.jsonl").read_text().splitlines()
-        modes = [d.get("mode") for d in map(json.loads, lines) if d.get("event") == "transition"]
+        events = [json.loads(x) for x in (out / f"uav{uid}" / "decisions.jsonl").read_text().splitlines()]
+        modes = [d.get("mode") for d in events if d.get("event") == "transition"]
         assert modes and modes[-1] == "ON_CIRCLE", (uid, modes)
+        # told that PX4 flies its trim, not fast's speeds
+        assert any(d["event"] == "warning" and "strategy fast" in d["reason"] for d in events), uid
 
 
 @needs_px4
 def test_three_aircraft_swarm(tmp_path):
     out = tmp_path / "swarm"
-    _, s = _px4_swarm(out, "--px4-logs")
+    s = _px4_swarm(out, "--px4-logs")
+    assert s["loiter_radius_error_max_m"] is not None     # the paper's loiters are long enough to fit
     # PX4's own logs of the flight (--px4-logs: uavN/px4.ulg), read by orbit analyze: with the trim at v_c
     # TECS keeps throttle in hand the whole flight (at the SIH default 15 m/s it sat at full throttle
     # from about 110 s of OFFBOARD on, 3-4 m low)
