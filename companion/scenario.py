@@ -190,13 +190,13 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
 def _heading(theta_rad: float) -> dict:
     """``theta_deg`` when some float reads back (``math.radians``) as exactly ``theta_rad``, else
     ``theta_rad``: a dumped swarm flies as the original, bit for bit."""
-    d = up = down = math.degrees(theta_rad)
+    up = down = math.degrees(theta_rad)
     for _ in range(4):
         for c in (up, down):
             if math.radians(c) == theta_rad:
                 return {"theta_deg": c}
         up, down = math.nextafter(up, math.inf), math.nextafter(down, -math.inf)
-    return {"theta_rad": theta_rad} if math.radians(d) != theta_rad else {"theta_deg": d}
+    return {"theta_rad": theta_rad}
 
 
 def dump_scenario_dict(name: str, params: LawParams, starts: list[UavStart], dt_s: float = 0.05,

@@ -37,7 +37,7 @@ def run(args) -> int:
         def progress(t_s, n_on):
             prog.update(t_s, f"{n_on}/{n} on circle")
 
-        res = simulate(scenario, sample_s=args.sample_s or scenario.sim.sample_s, progress=progress)
+        res = simulate(scenario, sample_s=args.sample_s, progress=progress)    # None: the scenario's
     summary = summarize(res.rows, scenario.params, bound_violations=res.bound_violations,
                         min_sep=(res.min_sep_m, res.min_sep_t_s, res.min_sep_pair),
                         violation_steps=res.violation_steps, t_end_s=res.t_end_s)
