@@ -20,7 +20,7 @@ import enum
 import math
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Callable
 
 from .follow import FollowWatch
@@ -28,6 +28,7 @@ from .autopilot.base import SEVERITY_ERROR, SEVERITY_INFO, SEVERITY_WARNING, Act
 from .autopilot.link import AutopilotLink
 from .autopilot.setpoints import Periodic
 from .law import CoordinationLaw
+from .law.fast_arrival import arc_speed_mps, final_speeds
 from .logs import CompanionLogs
 from .law.params import ConfigError
 from .peers import PeerBus, PeerBusError, make_transport
@@ -102,6 +103,7 @@ class Companion(TickMixin):
         self.ticks = 0
         self.follow = FollowWatch()
         self.stalls = 0
+        self.speed_flown = False         # the autopilot flies the commanded speed: known once it is ready
         self.positions_accepted = 0
         self.latencies_s: list[float] = []
         self.tick_cpu_s: list[float] = []
@@ -203,10 +205,14 @@ class Companion(TickMixin):
         elif kind == "ready":
             self.phase = Phase.STANDBY
             self.say("ready" if self.ap.kind == "ardupilot" else f"ready ({x.firmware})")
+            self.speed_flown = x.speed_commandable
             if not x.speed_commandable and self.cfg.params.coordination.strategy == "fast":
                 # PX4 fixed-wing OFFBOARD flies its trim airspeed: fast's speed rules are logged, not flown
+                p = self.law_params()
+                lo, hi = final_speeds(p, arc_speed_mps(p))
                 self.logs.decision(self.t_ap, "warning", None, "strategy fast: this autopilot flies its trim "
-                                   "airspeed, not the law's speeds (fast's rules 1, 3 and 4 are logged, not flown)")
+                                   "airspeed, not the law's speeds (fast's rules 1, 3 and 4 are logged, not flown; "
+                                   f"rules 9 and 10 date the final approach at {lo:.2f}..{hi:.2f} m/s)")
                 self.say("warning: fast's speeds are not flown here", SEVERITY_WARNING)
         elif kind == "stale" and self.phase is Phase.ENGAGED:
             self._stalled(x)
@@ -303,9 +309,18 @@ class Companion(TickMixin):
         self.ap.request_guided(result)
         self.blocked_s += self.clock() - t0
 
+    def law_params(self):
+        """The law's parameters. On an autopilot that does not fly the commanded speed, fast's rules 9
+        and 10 date the final approach anywhere in the airframe's speed band, not at ``v_arc``."""
+        p = self.cfg.params
+        if self.speed_flown or p.coordination.strategy != "fast":
+            return p
+        a = p.airframe
+        return replace(p, coordination=replace(p.coordination, fast_speed_tolerance_mps=a.v_max_mps - a.v_min_mps))
+
     def engage(self, why: str) -> None:
         self.phase = Phase.ENGAGED
-        self.law = CoordinationLaw(self.vid, self.cfg.params)   # every engagement starts the law afresh
+        self.law = CoordinationLaw(self.vid, self.law_params())   # every engagement starts the law afresh
         self.last_cmd = None
         self.published = False
         self.reposition_timer.reset()

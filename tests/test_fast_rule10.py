@@ -1,7 +1,8 @@
 """Rule 10 of the ``fast`` strategy (companion/law/fast_arrival.py ``behind_reach``, ``clearance``): at
 the Decision Point, a peer on the circle in the clearance arc that is farther from the arrival point
-than it can fly (at ``v_max``) while we fly the path still to go (at ``v_min``), plus ``s`` and the
-hysteresis, does not refuse us. README "The `fast` strategy", rule 10, gives why that keeps ``s``;
+than it can fly (at ``v_max``) while we fly the path still to go (at our slowest: ``v_arc`` less
+``fast_speed_tolerance_mps``, never below ``v_min``, less the wind), plus ``s`` and the hysteresis,
+does not refuse us. README "The `fast` strategy", rule 10, gives why that keeps ``s``;
 the geometry test below flies that argument's worst cases."""
 import math
 
@@ -33,35 +34,42 @@ def _min_distance(p, v_us, v_peer, behind_m):
 
 def _edge_m(p):
     """The arc behind the arrival point at which an on-circle peer is ``behind_reach`` away (chord)."""
-    return behind_arc(p, CoordinationLaw(2, p)._d_dp_m) * p.circle.radius_m
+    law = CoordinationLaw(2, p)
+    return behind_arc(p, law._d_dp_m, law._v_final_lo) * p.circle.radius_m
 
 
 @pytest.mark.parametrize("p", CASES, ids=lambda p: f"R_o{p.circle.radius_m:.0f}-R_l{p.r_l_m:.0f}-s{p.safety_distance_m:.0f}")
 def test_the_reach_rule_10_wants_keeps_s_and_the_hysteresis_at_the_worst_speeds(p):
     """The nearest starts rule 10 lets through (chord ``behind_reach``), flown at the bounds of both
-    speeds (ground speeds: the airframe's bounds with the design wind either way): never nearer than
-    ``s + hysteresis`` before we are on the circle."""
+    speeds (ground speeds: the peer's within the airframe's bounds, ours within the speed tolerance of
+    ``v_arc``, the design wind either way): never nearer than ``s + hysteresis`` before we are on the
+    circle."""
     law = CoordinationLaw(2, p)
     w, a = p.coordination.design_wind_mps, p.airframe
     sh = p.safety_distance_m + p.coordination.block_hysteresis_m
     edge = _edge_m(p)
     if not math.isfinite(edge):
         return
-    ours = (a.v_min_mps - w, law._v_arc, law._v_arc + w)
+    ours = (law._v_final_lo, law._v_arc, law._v_final_hi)
     theirs = (a.v_min_mps - w, a.v_c_mps, a.v_max_mps + w)
     worst = min(_min_distance(p, vu, vp, edge) for vu in ours for vp in theirs)
     assert worst >= sh - 1e-6
 
 
 def test_a_peer_that_could_reach_the_arrival_point_with_us_comes_nearer_than_s():
-    """The same flight, the peer as far back as it flies at ``v_max`` while we fly at ``v_min``
-    (without rule 10's ``s + hysteresis``): it meets us at the arrival point, so the test above can fail."""
+    """The same flight, the peer as far back as it flies at ``v_max`` while we fly at our slowest
+    (without rule 10's ``s + hysteresis``): it meets us at the arrival point, so the test above can
+    fail. And from rule 10's edge, we flying slower than the speed tolerance allows (``v_min``, 1 m/s
+    below it here): the peer comes nearer than ``s + h``, so the tolerance is what bounds the rule."""
     p = _params()
     a = p.airframe
+    v_lo = CoordinationLaw(2, p)._v_final_lo
+    assert v_lo == pytest.approx(a.v_min_mps + 1.0)
     sh = p.safety_distance_m + p.coordination.block_hysteresis_m
-    behind = a.v_max_mps * _path_m(p) / a.v_min_mps
-    assert _min_distance(p, a.v_min_mps, a.v_max_mps, behind) < p.safety_distance_m < sh
-    assert _min_distance(p, a.v_min_mps, a.v_max_mps, _edge_m(p)) >= sh
+    behind = a.v_max_mps * _path_m(p) / v_lo
+    assert _min_distance(p, v_lo, a.v_max_mps, behind) < p.safety_distance_m < sh
+    assert _min_distance(p, v_lo, a.v_max_mps, _edge_m(p)) >= sh
+    assert _min_distance(p, a.v_min_mps, a.v_max_mps, _edge_m(p)) < sh
 
 
 def test_the_rear_of_the_clearance_arc_lets_fast_in_ahead_and_the_middle_does_not():
@@ -83,12 +91,15 @@ def test_the_rear_of_the_clearance_arc_lets_fast_in_ahead_and_the_middle_does_no
         assert c.mode == Mode.COLLISION_AVOIDANCE and "clearance blocked by 1" in c.reason
 
 
-def test_no_rear_passage_where_the_wind_reaches_v_min_or_the_reach_spans_the_circle():
-    p = _params(design_wind_mps=8.0)                 # the paper's v_min: 8 m/s
-    assert behind_reach(p, 100.0) is None and behind_arc(p, p.d_dp_m) == math.inf
+def test_no_rear_passage_where_the_wind_reaches_our_slowest_or_the_reach_spans_the_circle():
+    p = _params(design_wind_mps=8.0, fast_speed_tolerance_mps=4.0)   # v_arc 12, v_min 8: slowest 8 - 8
+    law = CoordinationLaw(2, p)
+    assert law._v_arc == 12.0 and law._v_final_lo == 0.0
+    assert behind_reach(p, 100.0, law._v_final_lo) is None and law._back_rad == math.inf
     small = _params(clearance_c=3.0)
-    assert behind_reach(small, 1e5) > 2.0 * small.circle.radius_m
-    assert behind_arc(small, 1e5) == math.inf
+    v_lo = CoordinationLaw(2, small)._v_final_lo
+    assert behind_reach(small, 1e5, v_lo) > 2.0 * small.circle.radius_m
+    assert behind_arc(small, 1e5, v_lo) == math.inf
 
 
 def test_the_bundled_scenario_goes_in_ahead_of_the_peer_where_the_paper_loops():
@@ -163,14 +174,15 @@ def test_the_committed_peers_rule_10_lets_through_keep_s_and_the_hysteresis_at_t
     r_o, eps = p.circle.radius_m, p.arrival_offset_rad
     w, a = p.coordination.design_wind_mps, p.airframe
     sh = p.safety_distance_m + p.coordination.block_hysteresis_m
-    far = behind_reach(p, _path_m(p))
+    far = behind_reach(p, _path_m(p), law._v_final_lo)
     if far is None:
         return
     ax, ay = r_o * math.cos(eps), r_o * math.sin(eps)
     u_max = law._d_dp_m + p.coordination.dp_tolerance_m - p.d_fcp_m + p.l_a_m
     us = np.linspace(0.0, u_max, 2001)
-    ours = (a.v_min_mps - w, law._v_arc + w)
+    ours = (law._v_final_lo, law._v_final_hi)
     theirs = (a.v_min_mps - w, a.v_c_mps, a.v_max_mps + w)
+    ratio = (a.v_max_mps + w) / law._v_final_lo
     flown = 0
     for back in np.linspace(-0.5, math.pi, 281):          # its line this far behind ours (and so its arrival point)
         jx0, jy0 = _fa_point(p, us)
@@ -183,7 +195,7 @@ def test_the_committed_peers_rule_10_lets_through_keep_s_and_the_hysteresis_at_t
         jx, jy = _fa_point(p, u_j)
         peer = PeerState(1, float(c * jx - s * jy), float(s * jx + c * jy), 0.0, Mode.FINAL_APPROACH, 0.0, 0.0, 0.0)
         law._xy = (law._d_dp_m, 0.0)
-        if not law._joins_behind(eps, peer):
+        if not law._joins_behind(eps, peer, ratio):
             continue
         flown += 1
         worst = min(_committed_min_distance(p, back, max(u_j, 1e-3), vu, vj, vo)
@@ -199,7 +211,7 @@ def test_a_committed_peer_far_back_lets_fast_in_ahead_and_a_near_one_does_not():
     p = _params(clearance_c=3.0)
     law = CoordinationLaw(2, p)
     r_o, eps = p.circle.radius_m, p.arrival_offset_rad
-    far = behind_reach(p, _path_m(p))
+    far = behind_reach(p, _path_m(p), law._v_final_lo)
     w_c = p.omega_circle_radps
 
     def committed(slot_back, u):
@@ -233,9 +245,39 @@ def test_a_committed_peer_far_back_lets_fast_in_ahead_and_a_near_one_does_not():
     assert decide("paper", peer).mode == Mode.COLLISION_AVOIDANCE
     # nearly arrived, its slot in the arc's middle: nearer than the reach, so the Decision Point's rule
     # (asked at the DP: flown in, this peer would first block our corridor) still refuses
-    near = committed(0.5 * arc, 1.0)
+    near = committed(0.3 * arc, 1.0)
     assert math.hypot(near.x_m - r_o * math.cos(eps), near.y_m - r_o * math.sin(eps)) < far
     law.update(OwnState(law._d_dp_m, 0.0, math.pi, p.airframe.v_c_mps), [], 0.0)
     law._xy = (law._d_dp_m, 0.0)
     assert law.clearance(eps, [near]) == ([1], "")
     assert law.clearance(eps, [peer]) == ([], " (rule 10: ahead of 1)")
+
+
+def test_a_companion_dates_the_final_approach_from_what_its_autopilot_flies(tmp_path):
+    """A real companion over UDP on 127.0.0.1 against the scripted ArduPlane, which flies the commanded
+    speed: the law it engages dates rules 9 and 10 at ``v_arc`` within ``fast_speed_tolerance_mps``.
+    Where the autopilot says it does not fly the law's speed (PX4 OFFBOARD; ``test_px4`` flies that on
+    the real PX4), the law's parameters date it anywhere in ``v_min..v_max``."""
+    from dataclasses import replace
+
+    from sitl.scripted_autopilot import ScriptedAutopilot
+    from tests.helpers import wait_until
+    from tests.test_link_hardening import Running, swarm_dict
+
+    with ScriptedAutopilot() as ap:
+        swarm = swarm_dict(ap.uri)
+        swarm["coordination"] = {**swarm["coordination"], "strategy": "fast"}
+        run = Running(ap, tmp_path / "log", swarm)
+        try:
+            assert wait_until(lambda: run.comp.law is not None and run.comp.ticks >= 5, 10.0), "never engaged"
+            law, info = run.comp.law, run.comp.ap.info
+        finally:
+            run.stop()
+    p = run.comp.cfg.params
+    a = p.airframe
+    assert p.coordination.strategy == "fast" and info.speed_commandable
+    assert law._v_final_lo == pytest.approx(max(a.v_min_mps, law._v_arc - 1.0))
+    assert law._v_final_hi == pytest.approx(law._v_arc + 1.0)
+    run.comp.handle("ready", replace(info, speed_commandable=False), 0.0)
+    slow = CoordinationLaw(1, run.comp.law_params())
+    assert slow._v_final_lo == a.v_min_mps and slow._v_final_hi >= a.v_max_mps

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from companion.law import CoordinationLaw
-from companion.law.fast_arrival import pass_gap
+from companion.law.fast_arrival import final_speeds, pass_gap
 from companion.law.params import LawParams
 from companion.law.types import Mode, OwnState, PeerState
 from companion.scenario import UavStart
@@ -78,11 +78,12 @@ def test_no_passage_where_the_whole_final_arc_is_within_s_of_the_tangent_or_the_
 def _min_distance(p, v_arc, need, v_us, v_peer, extra_m=0.0):
     """The ideal final approach from the Decision Point (line at angle 0) at ``v_us`` and a peer on the
     circle at ``v_peer`` that starts as far behind the arrival point as rule 9 allows (gap ``need`` at
-    the worst speeds), less ``extra_m``; their smallest distance until we arrive."""
+    the worst speeds: we at our fastest, ``v_arc`` plus the speed tolerance and the wind), less
+    ``extra_m``; their smallest distance until we arrive."""
     r_o, r_l, w = p.circle.radius_m, p.r_l_m, p.coordination.design_wind_mps
     d_dp = CoordinationLaw(2, p)._d_dp_m          # fast's Decision Point
     path = d_dp - p.d_fcp_m + p.l_a_m
-    behind = (p.airframe.v_min_mps - w) * path / (v_arc + w) - need + extra_m
+    behind = (p.airframe.v_min_mps - w) * path / final_speeds(p, v_arc)[1] - need + extra_m
     alpha = p.arrival_offset_rad
     cx, cy = p.d_fcp_m, r_l                      # the final turn's centre (heading west at the FCP)
     a0 = -math.pi / 2                            # the FCP seen from it
@@ -110,13 +111,14 @@ CASES = [_params(), _campaign(26.84, 0.158, 806.7, 2.59, 10.28), _campaign(8.4, 
 @pytest.mark.parametrize("p", CASES, ids=lambda p: f"R_o{p.circle.radius_m:.0f}-R_l{p.r_l_m:.0f}-s{p.safety_distance_m:.0f}")
 def test_the_gap_rule_9_wants_keeps_s_and_the_hysteresis_at_the_worst_speeds(p):
     """The worst starts rule 9 lets through, flown at the bounds of both speeds (ground speeds: the
-    airframe's bounds with the design wind either way): never nearer than ``s + hysteresis``."""
+    airframe's bounds with the design wind either way; ours ``v_arc`` within the speed tolerance, and
+    ``v_min``): never nearer than ``s + hysteresis``."""
     law = CoordinationLaw(2, p)
     v_arc, w = law._v_arc, p.coordination.design_wind_mps
     need, _ = pass_gap(p, v_arc, law._d_dp_m)
     sh = p.safety_distance_m + p.coordination.block_hysteresis_m
     a = p.airframe
-    ours = (v_arc + w, a.v_min_mps - w, 0.5 * (v_arc + a.v_min_mps))
+    ours = (final_speeds(p, v_arc)[1], v_arc + w, a.v_min_mps - w, 0.5 * (v_arc + a.v_min_mps))
     theirs = (a.v_min_mps - w, a.v_c_mps, a.v_max_mps + w)
     if need is None:
         return
@@ -133,13 +135,15 @@ def test_a_start_further_back_than_rule_9_allows_comes_nearer_than_s():
     sh = p.safety_distance_m + p.coordination.block_hysteresis_m
     need, _ = pass_gap(p, v_arc, law._d_dp_m)
     extra = need - p.safety_distance_m
-    assert _min_distance(p, v_arc, need, v_arc, p.airframe.v_min_mps, extra) < sh
+    assert _min_distance(p, v_arc, need, final_speeds(p, v_arc)[1], p.airframe.v_min_mps, extra) < sh
 
 
 def test_a_campaign_swarm_that_looped_joins_behind_the_peer_rule_9_lets_it_pass():
     """Campaign case 55 (3 UAVs): UAV 1 reached its Decision Point as UAV 3, on the circle, was just
     behind its arrival point. The paper's clearance arc refused it and it looped: 1.95 times the
-    bound. Rule 9 lets it through behind UAV 3; all are on at about 1.15 times the bound."""
+    bound. Rule 9 let it through behind UAV 3; since rule 10 dates our arrival at ``v_arc`` (within
+    the speed tolerance), UAV 1 goes in ahead of UAV 3 there instead. Either way it
+    does not loop and all are on at about 1.15 times the bound."""
     p = _campaign(26.84055737346735, 0.15829953784152784, 806.7450546074939, 2.5944001481733863,
                   10.280638904303089)
     starts = [UavStart(1, -948.7756100549343, 1380.0692490791378, 1.9131337094531071),
@@ -151,7 +155,7 @@ def test_a_campaign_swarm_that_looped_joins_behind_the_peer_rule_9_lets_it_pass(
     assert set(joins) == {1, 2, 3}
     assert res.violation_steps == 0 and res.bound_violations == 0
     assert res.min_sep_m >= p.safety_distance_m
-    passes = [t for t in res.transitions if "rule 9: passing behind 3" in t.reason]
+    passes = [t for t in res.transitions if "rule 10: ahead of 3" in t.reason or "rule 9: passing behind 3" in t.reason]
     assert [t.uav_id for t in passes] == [1]
     assert not [t for t in res.transitions if t.mode == "COLLISION_AVOIDANCE" and t.uav_id == 1]
     assert max(joins.values()) / swarm_bound(sc).swarm_s < 1.3

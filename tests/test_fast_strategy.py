@@ -412,6 +412,13 @@ def test_fast_traffic_reach_below_one_is_a_one_line_error():
     assert "coordination.fast_traffic_reach" in str(e.value) and "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize("bad", [-0.5, "fast", float("nan")])
+def test_a_negative_or_non_numeric_speed_tolerance_is_a_one_line_error(bad):
+    with pytest.raises(ConfigError) as e:
+        _params("fast", fast_speed_tolerance_mps=bad)
+    assert "coordination.fast_speed_tolerance_mps" in str(e.value) and "\n" not in str(e.value)
+
+
 def test_a_clearance_loop_surely_refused_at_its_next_pass_is_timed_for_a_slot_further_on(monkeypatch):
     """Campaign case 8479 (3 UAVs, R_o / R_l = 2.1): a loop at the Decision Point takes about half the
     circle's period, and the two UAVs on the circle are about half a circle apart, so every pass

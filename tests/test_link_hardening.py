@@ -41,9 +41,10 @@ def swarm_dict(autopilot_uri: str) -> dict:
 class Running:
     """A Companion running its own loop in a thread."""
 
-    def __init__(self, ap: ScriptedAutopilot, log_dir: Path):
+    def __init__(self, ap: ScriptedAutopilot, log_dir: Path, swarm: dict | None = None):
         self.log_dir = log_dir
-        self.comp = Companion(parse_vehicle_config(swarm_dict(ap.uri), 1), ap.uri, log_dir=str(log_dir))
+        swarm = swarm_dict(ap.uri) if swarm is None else swarm
+        self.comp = Companion(parse_vehicle_config(swarm, 1), ap.uri, log_dir=str(log_dir))
         self.error: BaseException | None = None
         self.th = threading.Thread(target=self._run, daemon=True)
         self.th.start()

@@ -553,13 +553,21 @@ def test_three_aircraft_swarm_flies_the_fast_strategy_onto_the_circle(tmp_path):
     out = tmp_path / "fast"
     s = _px4_swarm(out, "--strategy", "fast")
     assert s["strategy"] == "fast"
-    assert yaml.safe_load((out / "swarm.yaml").read_text())["coordination"]["strategy"] == "fast"
+    swarm = yaml.safe_load((out / "swarm.yaml").read_text())
+    assert swarm["coordination"]["strategy"] == "fast"
+    # PX4 does not fly fast's speeds, so rules 9 and 10 date the final approach over v_min..v_max
+    from companion.law.fast_arrival import arc_speed_mps
+    from companion.vehicle import parse_vehicle_config
+    p = parse_vehicle_config(swarm, 1).params
+    a, w = p.airframe, p.coordination.design_wind_mps
+    band = f"{a.v_min_mps - w:.2f}..{arc_speed_mps(p) + a.v_max_mps - a.v_min_mps + w:.2f} m/s"
     for uid in (1, 2, 3):
         events = [json.loads(x) for x in (out / f"uav{uid}" / "decisions.jsonl").read_text().splitlines()]
         modes = [d.get("mode") for d in events if d.get("event") == "transition"]
         assert modes and modes[-1] == "ON_CIRCLE", (uid, modes)
         # told that PX4 flies its trim, not fast's speeds
-        assert any(d["event"] == "warning" and "strategy fast" in d["reason"] for d in events), uid
+        assert any(d["event"] == "warning" and "strategy fast" in d["reason"] and band in d["reason"]
+                   for d in events), (uid, band)
 
 
 @needs_px4

@@ -33,8 +33,8 @@ gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no
    in the clearance arc that will surely be ``pass_gap`` ahead of the arrival point when we reach it
    (it at its slowest, we at our fastest) does not refuse us.
 10. **In ahead of a peer too far back to reach us.** At the Decision Point, a peer on the circle in
-   the clearance arc that is farther from the arrival point than it flies at ``v_max`` while we fly
-   the path still to go at ``v_min``, plus ``s + h``, does not refuse us.
+   the clearance arc farther from the arrival point than it flies at ``v_max`` while we fly the rest
+   at our slowest (``final_speeds``: ``v_arc`` within a tolerance), plus ``s + h``, does not refuse us.
 """
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ from typing import Sequence
 
 from .geometry import (TWO_PI, corridor_segment, dist_point_segment, leave_point, left_leave_point,
                        left_loiter_centre, right_loiter_centre, wrap_2pi, wrap_pi)
-from .fast_arrival import ArrivalRules
+from .fast_arrival import ArrivalRules, arc_speed_mps
 from .fast_rules import FastPredictions
 from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
 from .state import NAN, Memory, visible
@@ -88,7 +88,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         self.m = FastMemory()
         a, k = params.airframe, params.coordination
         self._v_max, self._v_min = a.v_max_mps, a.v_min_mps
-        self._v_arc = max(a.v_c_mps, min(a.v_max_mps, k.fast_arc_turn_fraction * a.omega_max_radps * params.r_l_m))
+        self._v_arc = arc_speed_mps(params)
         self._arc_v = self._v_arc             # the paper's decision (fsm._decide) dates the slot at this speed
         s = params.safety_distance_m
         # two right loiter circles begun this far apart on one line are disjoint by s (rule 4)

@@ -215,6 +215,12 @@ class Coordination:
     #: gate) reads the peers out to this many detection ranges, where the radio carries that far;
     #: every other rule sees the detection range only. 1 = the paper's limited detection everywhere
     fast_traffic_reach: float = 1.0
+    #: ``fast`` only: how far the airframe's ground speed along the final approach may differ from the
+    #: commanded ``v_arc`` either way, wind aside (speed tracking, the acceleration from a slower
+    #: cruise). Rules 9 and 10 date our arrival with it: the real ArduPlane flew its final approaches
+    #: at 17.3-20.0 m/s for 18 (mean 18.2-18.5), the JSBSim stand-in within 0.4 m/s. An autopilot that
+    #: does not fly the commanded speed (PX4 OFFBOARD) is dated from v_min, whatever this says
+    fast_speed_tolerance_mps: float = 1.0
     #: on the circle: ``slots`` (each UAV keeps the slot it arrived in, the paper's) or ``even`` (once
     #: every peer in view is on the circle, each UAV steers to the middle of its neighbours ahead and
     #: behind, so the swarm spreads evenly; README "Even spacing")
@@ -226,7 +232,7 @@ class Coordination:
         conv["strategy"] = _strategy
         conv["spacing"] = _spacing
         for name in ("leave_tolerance_rad", "dp_tolerance_m", "fcp_tolerance_m", "loop_tolerance_rad",
-                     "doc_tie_m", "block_hysteresis_m", "design_wind_mps"):
+                     "doc_tie_m", "block_hysteresis_m", "design_wind_mps", "fast_speed_tolerance_mps"):
             conv[name] = _non_negative
         out = _from_mapping(cls, path, data, conv, set())
         if out.nominal_turn_fraction > 1.0:
