@@ -62,3 +62,59 @@ def test_rule_7_turns_out_again_only_a_quarter_loop_after_its_last_leave_point()
         law.update(OwnState(x, y, th, 10.0), (), 100.0)
         assert law.m.mode is Mode.COLLISION_AVOIDANCE
         assert law.m.exit_turn is turns and law.m.ccw is turns, since
+
+
+def _dp_looper(p, doc_m, polar_deg, turned_rad):
+    """A peer in a right loop begun at ``doc_m`` from the centre on the radial line at ``polar_deg``,
+    heading in (as a loop at a Decision Point is), ``turned_rad`` round it."""
+    from companion.law.geometry import right_loiter_centre
+    from companion.law.types import PeerState
+    a, r_l = math.radians(polar_deg), p.r_l_m
+    ax, ay = doc_m * math.cos(a), doc_m * math.sin(a)
+    cx, cy = right_loiter_centre(ax, ay, a + math.pi, r_l)
+    b = math.atan2(ay - cy, ax - cx) - turned_rad      # clockwise from the anchor
+    return PeerState(2, cx + r_l * math.cos(b), cy + r_l * math.sin(b), a + math.pi - turned_rad,
+                     Mode.COLLISION_AVOIDANCE, ax, ay, math.nan, 10.0)
+
+
+def test_rule_7_keeps_the_priority_of_its_loop_and_does_not_jump_a_peer_looping_nearer_the_circle():
+    """Our corridor loop began 3,000 m out; the other circle's Leave Point is 2,787 m out. A peer loops
+    2,900 m out on a line 6 deg away: the two corridors block each other, so the priority rule decides.
+    Judged at the new Leave Point we would have the priority (the nearer DOC) and turn out, to come
+    in beside a peer still looping there (at N = 38 this put two Decision-Point loops 104 m apart:
+    3.4 m, s = 3 m). Our priority is the loop's anchor's, the one the peers see: the peer has it, and
+    we stay in the loop. With the peer's loop begun farther out than ours, we have it, and turn out."""
+    p = _params("fast")
+    for peer_doc_m, turns in ((2900.0, False), (3050.0, True)):
+        law = CoordinationLaw(1, p)
+        x, y, th = _looping(law, 1.0)
+        j = _dp_looper(p, peer_doc_m, 6.0, 2.0)
+        law._peers = (j,)
+        assert law._exit_turn(x, y, th) is turns, peer_doc_m
+        if not turns:
+            assert law.m.anchor_x == 3000.0 and not law.m.exit_turn
+            # the jump: from the new Leave Point, judged at its own DOC, the corridor is free
+            lp = CoordinationLaw(1, p)
+            lx, ly, lth = _looping(lp, 1.0)
+            lp._peers = ()
+            assert lp._exit_turn(lx, ly, lth)
+            assert math.hypot(lp.m.anchor_x, lp.m.anchor_y) < peer_doc_m < 3000.0
+            assert lp._blocking(lp.m.anchor_x, lp.m.anchor_y, (j,), p.coordination.block_hysteresis_m)[0] == []
+            assert lp._blocking(lp.m.anchor_x, lp.m.anchor_y, (j,), p.coordination.block_hysteresis_m,
+                                (3000.0, 0.0))[0] == [2]
+
+
+def test_a_ring_of_38_keeps_its_loops_at_the_decision_point_apart():
+    """``tools/nmax.py --strategy fast --perturbed 3``'s ring of 38, seed 0 (the paper's airframe, R_o
+    1 km, c = 2): rule 7 judged at the new Leave Point let UAV 32 jump UAV 34, looping at its Decision
+    Point on a line 5.3 deg away, and loop at its own DP beside it, the two loops' centres 104 m apart
+    (less than 2 R_l + s): 3.4 m, s = 3 m. Every loop keeps s and the hysteresis from the others now."""
+    from companion.law.params import LawParams
+    from sitl.generate import perturbed_ring_starts
+    airframe = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
+    p = LawParams.from_dicts(airframe, {"radius_m": 1000.0}, {"clearance_c": 2.0, "strategy": "fast"})
+    res = simulate(make_scenario("ring-38", p, perturbed_ring_starts(38, p, 0), dt_s=0.1, t_max_s=8000.0,
+                                 settle_s=0.0), record=False)
+    assert len({t.uav_id for t in res.transitions if t.mode == "ON_CIRCLE"}) == 38
+    assert res.violation_steps == 0 and res.bound_violations == 0
+    assert res.min_sep_m >= p.safety_distance_m + p.coordination.block_hysteresis_m, res.min_sep_pair

@@ -60,8 +60,7 @@ _TURN_DECISION_S = 1.0
 _FOLLOW_SPREAD_RAD = 0.6
 #: and, while it cruises, its course within this of inbound on its line (rad)
 _FOLLOW_HEADING_RAD = 0.3
-#: rule 7's reason as it turns out of a loop (a transition within the loop, not a new one)
-TURN_OUT_REASON = "corridor free from the other circle: turning out of the loop"
+TURN_OUT_REASON = "corridor free from the other circle: turning out of the loop"   # rule 7 (not a new transition)
 #: rule 7 turns out at most once this many loops (s-turns by the Leave Point, not every few ticks),
 #: and only while the centre is on the side it turns to by less than the angle (rad; pi: behind)
 _TURN_OUT_EVERY_LOOPS, _TURN_OUT_LATEST_RAD = 0.25, math.pi - 0.05
@@ -289,7 +288,8 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         """Rule 7: in a loop for a blocked corridor, once the corridor from the Leave Point of the
         other circle through our pose (the left one out of a right loop, the right one out of a left
         loop) is free, that circle is shorter than the rest of the loop and it is clear (rule 2's
-        tests), turn out of the loop onto it and decide again at its Leave Point. True if switched."""
+        tests), turn out of the loop onto it and decide again at its Leave Point. True if switched.
+        Our priority stays the loop anchor's, which the peers see (README, rule 7)."""
         m = self.m
         r_l = self.p.r_l_m
         e = wrap_pi(math.atan2(-y, -x) - th)   # > 0: the centre on our left
@@ -308,7 +308,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         if not arc_m + in_m + _TURN_SAVING_M < cost_loop or not self._other_circle_clear(c, x, y, self._peers):
             return False
         self._ahead = (c[0], c[1], arc_m / self._v_arc)      # rule 5 from the Leave Point, once there
-        blocked, _ = self._blocking(lp[0], lp[1], self._peers, self._hyst_m)
+        blocked, _ = self._blocking(lp[0], lp[1], self._peers, self._hyst_m, (m.anchor_x, m.anchor_y))
         self._ahead = None
         if blocked:
             return False
@@ -343,11 +343,11 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         out, self.m.following = self._blocking(ax, ay, seen, margin_m)
         return out
 
-    def _blocking(self, ax: float, ay: float, seen: Sequence[PeerState],
-                  margin_m: float) -> tuple[list[int], tuple[int, ...]]:
+    def _blocking(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float,
+                  key_xy: tuple[float, float] | None = None) -> tuple[list[int], tuple[int, ...]]:
         """What the yielding rule says of a corridor from ``(ax, ay)``, the memory left alone: the
         peers we must yield to, and the peers we would follow (rule 4; none when blocked)."""
-        out, exempt = self._scan(ax, ay, seen, margin_m)
+        out, exempt = self._scan(ax, ay, seen, margin_m, key_xy)
         return out, (tuple(i for i, which in exempt if which == "follow") if not out else ())
 
     def _exempt(self, ax: float, ay: float, j: PeerState, margin_m: float) -> str:

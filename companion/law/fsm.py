@@ -41,8 +41,7 @@ from .circle import CircleFlight
 from .state import (_COLLISION_AVOIDANCE, _CRUISE, _FINAL_APPROACH, _INITIAL_LOITER, _ON_CIRCLE,  # noqa: F401
                     NAN, REJOIN_HEADING_RAD, Memory, circle_angle, priority_key, visible)
 
-_PI = math.pi
-_HALF_PI = math.pi / 2
+_PI, _HALF_PI = math.pi, math.pi / 2
 _isfinite = math.isfinite
 
 #: how far past the Leave Point the heading test still fires (rad); the test value grows
@@ -318,8 +317,9 @@ class CoordinationLaw(CircleFlight):
         clearance rule's business, not this one's."""
         return self._scan(ax, ay, seen, margin_m)[0]
 
-    def _scan(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float) -> tuple[list[int], list[tuple[int, str]]]:
-        """The blockers, and the peers an exemption let pass near our corridor (``(id, which)``)."""
+    def _scan(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float,
+              key_xy: tuple[float, float] | None = None) -> tuple[list[int], list[tuple[int, str]]]:
+        """The blockers, and the peers let pass near our corridor (``(id, which)``); our priority at ``key_xy`` if given."""
         out, exempt = [], []      # type: list[int], list[tuple[int, str]]
         if not seen:
             return out, exempt       # (most cruise ticks: nobody in view)
@@ -339,7 +339,7 @@ class CoordinationLaw(CircleFlight):
                 continue
             if dist_point_segment(ax, ay, *corridor_segment(jx, jy, d_fcp)) < thr:    # on j's corridor too
                 if my_key is None:
-                    my_key = priority_key(ax, ay, self.uav_id, self.p.coordination.doc_tie_m)
+                    my_key = priority_key(*(key_xy or (ax, ay)), self.uav_id, self.p.coordination.doc_tie_m)
                 if priority_key(jx, jy, j.uav_id, self.p.coordination.doc_tie_m) > my_key:
                     continue  # mutual block and we have priority: j yields
             out.append(j.uav_id)
