@@ -56,8 +56,9 @@ class SimResult:
 def simulate(scenario: Scenario, sample_s: float | None = None,
              progress: Callable[[float, int], None] | None = None,
              dt_s: float | None = None, t_max_s: float | None = None,
-             record: bool = True) -> SimResult:
-    """Fly the scenario; ``progress(t_s, n_on_circle)`` is called about once per simulated 10 s.
+             record: bool = True, observe: Callable[[float, list], None] | None = None) -> SimResult:
+    """Fly the scenario; ``progress(t_s, n_on_circle)`` is called about once per simulated 10 s, and
+    ``observe(t_s, laws)`` every step once every law has decided (tools/loops.py reads their memory).
 
     ``record=False`` keeps no trajectory rows and no separation series (a campaign needs only the
     transitions and the figures); what the laws decide is the same either way.
@@ -185,6 +186,8 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
                 ys2[i] = y + v * dt * sin(th)
                 ths2[i] = th
             vs[i] = v
+        if observe is not None:
+            observe(t, laws)
         # --- separation of this step's positions
         dmin = math.inf
         if n > 1:

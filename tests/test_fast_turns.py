@@ -108,13 +108,18 @@ def test_a_ring_of_38_keeps_its_loops_at_the_decision_point_apart():
     """``tools/nmax.py --strategy fast --perturbed 3``'s ring of 38, seed 0 (the paper's airframe, R_o
     1 km, c = 2): rule 7 judged at the new Leave Point let UAV 32 jump UAV 34, looping at its Decision
     Point on a line 5.3 deg away, and loop at its own DP beside it, the two loops' centres 104 m apart
-    (less than 2 R_l + s): 3.4 m, s = 3 m. Every loop keeps s and the hysteresis from the others now."""
+    (less than 2 R_l + s): 3.4 m, s = 3 m. No two loops flown at once come within s of each other now
+    (sitl.loops: their centres at least 2 R_l + s apart; 0.41 of that before), and every pass keeps
+    s and the hysteresis."""
     from companion.law.params import LawParams
     from sitl.generate import perturbed_ring_starts
+    from sitl.loops import NearestLoops
     airframe = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
     p = LawParams.from_dicts(airframe, {"radius_m": 1000.0}, {"clearance_c": 2.0, "strategy": "fast"})
+    loops = NearestLoops(p)
     res = simulate(make_scenario("ring-38", p, perturbed_ring_starts(38, p, 0), dt_s=0.1, t_max_s=8000.0,
-                                 settle_s=0.0), record=False)
+                                 settle_s=0.0), record=False, observe=loops)
     assert len({t.uav_id for t in res.transitions if t.mode == "ON_CIRCLE"}) == 38
     assert res.violation_steps == 0 and res.bound_violations == 0
+    assert loops.fraction >= 1.0, loops.what
     assert res.min_sep_m >= p.safety_distance_m + p.coordination.block_hysteresis_m, res.min_sep_pair

@@ -219,7 +219,7 @@ class Coordination:
     #: commanded ``v_arc`` either way, wind aside (speed tracking, the acceleration from a slower
     #: cruise). Rules 9 and 10 date our arrival with it: the real ArduPlane flew its final approaches
     #: at 17.3-20.0 m/s for 18 (mean 18.2-18.5), the JSBSim stand-in within 0.4 m/s. An autopilot that
-    #: does not fly the commanded speed (PX4 OFFBOARD) is dated from v_min, whatever this says
+    #: does not fly the commanded speed (PX4 OFFBOARD) is dated over v_min..v_max, whatever this says
     fast_speed_tolerance_mps: float = 1.0
     #: on the circle: ``slots`` (each UAV keeps the slot it arrived in, the paper's) or ``even`` (once
     #: every peer in view is on the circle, each UAV steers to the middle of its neighbours ahead and
