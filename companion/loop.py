@@ -176,9 +176,11 @@ class Companion(TickMixin):
         # time we chose to block in the previous step (PX4's Offboard.start) is not a stall
         gap = None if self.last_step_wall is None else start - self.last_step_wall - self.blocked_s
         self.last_step_wall, self.blocked_s = start, 0.0
-        # we stalled (SIGSTOP, swap, a long GC): what queued meanwhile is stale, never commanded from
+        # we stalled (SIGSTOP, swap, a long GC): what queued meanwhile is stale, never commanded from.
+        # What this poll receives is stamped with the step's start, so a stop after it (before or in the
+        # receive) leaves the frames older than the link timeout, and the tick drops them (tick.py: _late)
         stalled = gap is not None and gap > self.cfg.guidance.link_timeout_s
-        items = self.ap.poll(self.clock(), stale=stalled)
+        items = self.ap.poll(start, stale=stalled)
         now = self.clock()
         if stalled:
             self._stalled(f"companion loop stalled {gap:.2f} s (> {self.cfg.guidance.link_timeout_s:g} s): "

@@ -52,3 +52,48 @@ def test_that_a_stall_before_the_receive_drops_the_backlog_instead_of_commanding
     assert not stale, f"{len(stale)} setpoints from the backlog after the stall"
     assert comp.stalls >= 1
     assert comp.phase is Phase.ENGAGED
+
+
+class StopAfterStart:
+    """A monotonic clock; armed, the process stops for ``stall_s`` right after the loop step reads its
+    start (a SIGSTOP between the start and the receive, before anything is stamped)."""
+
+    def __init__(self):
+        self.stall_s = 0.0
+        self.resumed_wall: float | None = None
+
+    def __call__(self) -> float:
+        import sys
+        t = time.monotonic()
+        if self.stall_s and sys._getframe(1).f_code.co_name == "step":
+            time.sleep(self.stall_s)
+            self.stall_s = 0.0
+            self.resumed_wall = time.monotonic()
+        return t
+
+
+def test_that_a_stall_right_after_the_step_starts_drops_the_backlog_too(tmp_path):
+    """The frames a step receives are stamped with the step's start: a stop after it, before the
+    receive, leaves them older than the link timeout, and none is commanded from."""
+    import threading
+    clock = StopAfterStart()
+    with ScriptedAutopilot() as ap:
+        comp = Companion(parse_vehicle_config(swarm_dict(ap.uri), 1), ap.uri, log_dir=str(tmp_path / "log"),
+                         clock=clock)
+        th = threading.Thread(target=comp.run, daemon=True)
+        th.start()
+        try:
+            assert wait_until(lambda: comp.phase is Phase.ENGAGED and comp.ticks >= 10, 10.0), "never engaged"
+            clock.stall_s = 3.0
+            assert wait_until(lambda: clock.resumed_wall is not None, 10.0)
+            t_resume = ap.t_s()
+            assert wait_until(lambda: any(t > t_resume + 0.5 for _, t, _ in ap.received_of("SET_ATTITUDE_TARGET")),
+                              10.0), "never resumed"
+        finally:
+            comp.stop_requested = True
+            th.join(5)
+        after = [m for w, _, m in ap.received_of("SET_ATTITUDE_TARGET") if w > clock.resumed_wall]
+    stale = [m.time_boot_ms / 1000.0 for m in after if m.time_boot_ms / 1000.0 < t_resume - 1.0]
+    assert not stale, f"{len(stale)} setpoints from the backlog after the stall"
+    assert comp.stalls >= 1
+    assert comp.phase is Phase.ENGAGED
