@@ -28,30 +28,36 @@ class StallingLink(AutopilotLink):
         return super().recv_all()
 
 
-def test_that_a_stall_before_the_receive_drops_the_backlog_instead_of_commanding_from_it(tmp_path):
+def _through_a_stall(tmp_path, staller_of, **companion_kw):
+    """Engage a companion on the scripted autopilot, stall it once (``staller_of(companion).stall_s`` =
+    3 s; that sets ``resumed_wall``) and let it resume. Then nothing was commanded from telemetry older
+    than 1 s at the resume, the stall was logged, and it re-joined."""
     import threading
     with ScriptedAutopilot() as ap:
         comp = Companion(parse_vehicle_config(swarm_dict(ap.uri), 1), ap.uri, log_dir=str(tmp_path / "log"),
-                         link_factory=StallingLink)
+                         **companion_kw)
         th = threading.Thread(target=comp.run, daemon=True)
         th.start()
         try:
             assert wait_until(lambda: comp.phase is Phase.ENGAGED and comp.ticks >= 10, 10.0), "never engaged"
-            # Test
-            comp.link.stall_s = 3.0
-            assert wait_until(lambda: comp.link.resumed_wall is not None, 10.0)
+            st = staller_of(comp)
+            st.stall_s = 3.0
+            assert wait_until(lambda: st.resumed_wall is not None, 10.0)
             t_resume = ap.t_s()
             assert wait_until(lambda: any(t > t_resume + 0.5 for _, t, _ in ap.received_of("SET_ATTITUDE_TARGET")),
                               10.0), "never resumed"
         finally:
             comp.stop_requested = True
             th.join(5)
-        after = [m for w, _, m in ap.received_of("SET_ATTITUDE_TARGET") if w > comp.link.resumed_wall]
-    # Assert: nothing commanded from telemetry older than 1 s at the resume; the stall logged; re-joined
+        after = [m for w, _, m in ap.received_of("SET_ATTITUDE_TARGET") if w > st.resumed_wall]
     stale = [m.time_boot_ms / 1000.0 for m in after if m.time_boot_ms / 1000.0 < t_resume - 1.0]
     assert not stale, f"{len(stale)} setpoints from the backlog after the stall"
     assert comp.stalls >= 1
     assert comp.phase is Phase.ENGAGED
+
+
+def test_that_a_stall_before_the_receive_drops_the_backlog_instead_of_commanding_from_it(tmp_path):
+    _through_a_stall(tmp_path, lambda comp: comp.link, link_factory=StallingLink)
 
 
 class StopAfterStart:
@@ -75,25 +81,5 @@ class StopAfterStart:
 def test_that_a_stall_right_after_the_step_starts_drops_the_backlog_too(tmp_path):
     """The frames a step receives are stamped with the step's start: a stop after it, before the
     receive, leaves them older than the link timeout, and none is commanded from."""
-    import threading
     clock = StopAfterStart()
-    with ScriptedAutopilot() as ap:
-        comp = Companion(parse_vehicle_config(swarm_dict(ap.uri), 1), ap.uri, log_dir=str(tmp_path / "log"),
-                         clock=clock)
-        th = threading.Thread(target=comp.run, daemon=True)
-        th.start()
-        try:
-            assert wait_until(lambda: comp.phase is Phase.ENGAGED and comp.ticks >= 10, 10.0), "never engaged"
-            clock.stall_s = 3.0
-            assert wait_until(lambda: clock.resumed_wall is not None, 10.0)
-            t_resume = ap.t_s()
-            assert wait_until(lambda: any(t > t_resume + 0.5 for _, t, _ in ap.received_of("SET_ATTITUDE_TARGET")),
-                              10.0), "never resumed"
-        finally:
-            comp.stop_requested = True
-            th.join(5)
-        after = [m for w, _, m in ap.received_of("SET_ATTITUDE_TARGET") if w > clock.resumed_wall]
-    stale = [m.time_boot_ms / 1000.0 for m in after if m.time_boot_ms / 1000.0 < t_resume - 1.0]
-    assert not stale, f"{len(stale)} setpoints from the backlog after the stall"
-    assert comp.stalls >= 1
-    assert comp.phase is Phase.ENGAGED
+    _through_a_stall(tmp_path, lambda comp: clock, clock=clock)
