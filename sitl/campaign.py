@@ -152,11 +152,10 @@ def run_cases(cases: list[dict]) -> list[dict]:
 def nmax_ring(c: float, n_limit: int = 60, t_max_s: float = 8000.0, strategy: str = "paper") -> dict:
     """tools/nmax.py's N_max at clearance ``c``: the paper airframe, R_o 1 km, N UAVs on a ring,
     the largest N of an unbroken run of successes from 2."""
-    from sitl.generate import make_scenario, ring_starts
+    from sitl.generate import make_scenario, ring_params, ring_starts
     from sitl.kinematic import simulate
 
-    params = LawParams.from_dicts({"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1,
-                                   "r_uav_m": 1.5}, {"radius_m": 1000.0}, {"clearance_c": c, "strategy": strategy})
+    params = ring_params({"clearance_c": c, "strategy": strategy})
     best = 1
     for n in range(2, n_limit + 1):
         sc = make_scenario(f"ring-{n}", params, ring_starts(n, params), dt_s=0.1, t_max_s=t_max_s, settle_s=0.0)

@@ -8,8 +8,9 @@ import math
 from pathlib import Path
 from typing import Any, Iterable
 
-from companion.law.params import ConfigError, LawParams
+from companion.law.params import ConfigError
 from .campaign_spec import COLUMNS, capacity
+from .generate import ring_params
 
 
 #: issue 12's target for the worst swarm (time all on the circle / bound); the summary says what the
@@ -171,8 +172,7 @@ def plot(out: Path, rows: list[dict], nmax: list[dict]) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     cs = [1.2 + 0.05 * k for k in range(57)]
-    p0 = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
-    caps = [capacity(LawParams.from_dicts(p0, {"radius_m": 1000.0}, {"clearance_c": c})) for c in cs]
+    caps = [capacity(ring_params({"clearance_c": c})) for c in cs]
     ax.plot(cs, caps, color="0.5", label="capacity 2 pi R_o / (c l_a + s) (paper numbers)")
     if nmax:
         ax.plot([d["c"] for d in nmax], [d["n_max"] for d in nmax], "o-", color="tab:red",

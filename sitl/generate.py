@@ -9,6 +9,16 @@ from companion.law.params import LawParams
 from companion.scenario import Scenario, SimSettings, UavStart
 
 
+#: the paper's airframe and circle: the rings of ``tools/nmax.py`` and ``tools/loops.py`` and the campaign's N_max
+PAPER_AIRFRAME = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
+PAPER_CIRCLE = {"radius_m": 1000.0}
+
+
+def ring_params(coordination: dict) -> LawParams:
+    """The paper's airframe on its 1 km circle, with these coordination settings (``clearance_c``, ...)."""
+    return LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE, coordination)
+
+
 def satisfies_assumption1(starts: list[UavStart], params: LawParams) -> bool:
     """No two Assumption-1 squares (edge 2 (R_l + r_uav), about each initial loiter circle) overlap."""
     half = params.r_l_m + params.airframe.r_uav_m

@@ -26,18 +26,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sitl.loops import NearestLoops  # noqa: E402
 
-AIRFRAME = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
-CAMPAIGN = {"runs": 10000, "seed": 1, "n": "2-12", "radius_m": "300-2500", "v_c_mps": "8-30",
-            "omega_max_radps": "0.06-0.3", "clearance_c": "1.5-3", "safety_distance_m": "3-30"}
+#: the README's campaign: seed 1, the spec's default spread (campaign_spec.PARAM_DEFAULTS)
+CAMPAIGN = {"runs": 10000, "seed": 1}
 _CASES: dict[str, list] = {}
 
 
 def _ring(job: tuple[int, int, str]) -> tuple[str, float, tuple, float]:
-    from companion.law.params import LawParams
-    from sitl.generate import make_scenario, perturbed_ring_starts
+    from sitl.generate import make_scenario, perturbed_ring_starts, ring_params
     from sitl.kinematic import simulate
     n, seed, strategy = job
-    p = LawParams.from_dicts(AIRFRAME, {"radius_m": 1000.0}, {"clearance_c": 2.0, "strategy": strategy})
+    p = ring_params({"clearance_c": 2.0, "strategy": strategy})
     watch = NearestLoops(p)
     r = simulate(make_scenario(f"ring-{n}", p, perturbed_ring_starts(n, p, seed), dt_s=0.1, t_max_s=8000.0,
                                settle_s=0.0), record=False, observe=watch)

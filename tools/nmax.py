@@ -25,10 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.law.params import LawParams  # noqa: E402
 from companion.scenario import clearance_n_max  # noqa: E402
-from sitl.generate import make_scenario, perturbed_ring_starts, ring_starts  # noqa: E402
+from sitl.generate import make_scenario, perturbed_ring_starts, ring_params, ring_starts  # noqa: E402
 from sitl.kinematic import simulate  # noqa: E402
 
-AIRFRAME = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
 
 
 def trial(n: int, params: LawParams, t_max_s: float, seed: int | None = None) -> tuple[bool, str]:
@@ -59,7 +58,7 @@ def main() -> int:
         coord["safety_distance_m"] = a.safety_distance_m
     if a.nominal_turn_fraction is not None:
         coord["nominal_turn_fraction"] = a.nominal_turn_fraction
-    params = LawParams.from_dicts(AIRFRAME, {"radius_m": 1000.0}, coord)
+    params = ring_params(coord)
     best = 1
     if a.perturbed < 0:
         ap.error("--perturbed: must be >= 0 (0 = the plain ring)")
