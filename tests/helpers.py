@@ -1,8 +1,6 @@
 """Small builders shared by the law's tests."""
 from companion.law.params import LawParams
-
-PAPER_AIRFRAME = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
-PAPER_CIRCLE = {"center_m": [0.0, 0.0], "radius_m": 1000.0}
+from sitl.generate import PAPER_AIRFRAME, PAPER_CIRCLE  # noqa: F401  (the paper's numbers, one copy)
 
 
 #: the paper's ideal kinematics: loiters planned at omega_max (the product's default keeps 20 % in reserve)

@@ -111,11 +111,9 @@ def test_a_ring_of_38_keeps_its_loops_at_the_decision_point_apart():
     (less than 2 R_l + s): 3.4 m, s = 3 m. No two loops flown at once come within s of each other now
     (sitl.loops: their centres at least 2 R_l + s apart; 0.41 of that before), and every pass keeps
     s and the hysteresis."""
-    from companion.law.params import LawParams
-    from sitl.generate import perturbed_ring_starts
+    from sitl.generate import perturbed_ring_starts, ring_params
     from sitl.loops import NearestLoops
-    airframe = {"v_c_mps": 10.0, "v_min_mps": 8.0, "v_max_mps": 12.0, "omega_max_radps": 0.1, "r_uav_m": 1.5}
-    p = LawParams.from_dicts(airframe, {"radius_m": 1000.0}, {"clearance_c": 2.0, "strategy": "fast"})
+    p = ring_params({"clearance_c": 2.0, "strategy": "fast"})
     loops = NearestLoops(p)
     res = simulate(make_scenario("ring-38", p, perturbed_ring_starts(38, p, 0), dt_s=0.1, t_max_s=8000.0,
                                  settle_s=0.0), record=False, observe=loops)
@@ -123,3 +121,44 @@ def test_a_ring_of_38_keeps_its_loops_at_the_decision_point_apart():
     assert res.violation_steps == 0 and res.bound_violations == 0
     assert loops.fraction >= 1.0, loops.what
     assert res.min_sep_m >= p.safety_distance_m + p.coordination.block_hysteresis_m, res.min_sep_pair
+
+
+def test_a_refusal_at_a_leave_point_inside_the_decision_point_loops_there_only_clear_of_a_peer_looping_at_its_own():
+    """Rule 0 moves a clearance refusal at a Leave Point inside the Decision Point onto the right loop
+    tangent to the radial line at the DP: a new circle. We reach a left circle's Leave Point 2 m
+    inside the DP while a peer loops at its own DP on a line 125 m away; its anchor is farther out, so
+    we hold the priority and go to the clearance check, which a UAV on the circle refuses. That DP
+    loop would come within s of the peer's (centres 126 m apart, 2 R_l + s = 253 m): we go on round
+    our left circle instead, checked clear when chosen (374 m). With no peer looping there, rule 0's
+    loop is taken."""
+    from companion.law.geometry import right_loiter_centre
+    from companion.law.types import PeerState
+    p = _params("fast")
+    r_l, s, r_o, k = p.r_l_m, p.safety_distance_m, p.circle.radius_m, p.coordination
+    d_dp = CoordinationLaw(1, p)._d_dp_m
+    r_lp = math.sqrt((r_o + r_l + s + k.dp_tolerance_m + 1.0) ** 2 - r_l ** 2)
+    assert r_lp < d_dp
+    phi = -r_l / d_dp                      # our line, 125 m clockwise of the peer's at the DP
+    lx, ly, th = r_lp * math.cos(phi), r_lp * math.sin(phi), phi + math.pi
+    ours = left_loiter_centre(lx, ly, th, r_l)
+    looper = _dp_looper(p, d_dp + 1.5, 0.0, 2.0)
+    theirs = right_loiter_centre(looper.anchor_x_m, looper.anchor_y_m, math.pi, r_l)
+    ca = phi + p.arrival_offset_rad - 0.5 * p.clearance_rad      # the middle of our clearance arc
+    on = PeerState(3, r_o * math.cos(ca), r_o * math.sin(ca), ca + math.pi / 2, Mode.ON_CIRCLE,
+                   r_o * math.cos(ca), r_o * math.sin(ca), ca, 10.0)
+    for peers, keeps in (((looper, on), True), ((on,), False)):
+        law = CoordinationLaw(1, p)
+        m = law.m
+        m.started, m.mode, m.ccw, m.turn_chosen, m.leave_armed = True, Mode.INITIAL_LOITER, True, True, True
+        m.loiter_cx, m.loiter_cy = ours
+        m.anchor_x, m.anchor_y = lx, ly
+        m.t_start, m.last_t, m.last_theta = 0.0, 99.9, th - 0.01
+        law.update(OwnState(lx, ly, th, 10.0), peers, 100.0)
+        assert m.mode is Mode.COLLISION_AVOIDANCE and m.ca_cause == "clearance" and m.blockers == (3,), m.reason
+        dp_loop = right_loiter_centre(d_dp * math.cos(phi), d_dp * math.sin(phi), th, r_l)
+        assert math.hypot(dp_loop[0] - theirs[0], dp_loop[1] - theirs[1]) < 2 * r_l + s
+        if keeps:
+            assert m.ccw and (m.loiter_cx, m.loiter_cy) == ours
+            assert math.hypot(ours[0] - theirs[0], ours[1] - theirs[1]) >= 2 * r_l + s + k.block_hysteresis_m
+        else:
+            assert not m.ccw and math.hypot(m.loiter_cx - dp_loop[0], m.loiter_cy - dp_loop[1]) < 1e-6

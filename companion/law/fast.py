@@ -4,9 +4,8 @@ gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no
 ``CoordinationLaw(uav_id, params)`` returns a :class:`FastLaw` when ``coordination.strategy`` is
 ``fast``. The rules (README "The `fast` strategy" gives each and why it is safe):
 
-1. **Speed.** Straight legs at ``v_max`` (or slower, rules 3-4); loiters and the final arc, still
-   ground circles of radius ``R_l``, at ``v_arc = min(v_max, fast_arc_turn_fraction * omega_max * R_l)``
-   (never below ``v_c``).
+1. **Speed.** Straight legs at ``v_max`` (or slower, rules 3-4); loiters and the final arc, still ground
+   circles of radius ``R_l``, at ``v_arc = min(v_max, fast_arc_turn_fraction * omega_max * R_l)``, not below ``v_c``.
 2. **The shorter start turn.** From a second after its start (the peers' messages are in) until it
    leaves, a UAV in its initial right loiter switches to the *left* circle through its pose once that
    reaches the radial line sooner, keeps the circle's margin, stays ``2 R_l + s`` (centre to centre)
@@ -51,15 +50,13 @@ from .state import NAN, Memory, visible
 from .params import LawParams
 from .types import Command, Mode, OwnState, PeerState
 
-#: the start turn switches to the left circle only when that saves this much path (m)
-_TURN_SAVING_M = 1.0
-#: the start turn's side is chosen this long after the start (s), once the peers' messages are in
-#: (they come at 5 Hz); until then the UAV turns right, as the paper's
-_TURN_DECISION_S = 1.0
-#: a peer followed on the corridor: its radial line within this of ours (rad)
-_FOLLOW_SPREAD_RAD = 0.6
-#: and, while it cruises, its course within this of inbound on its line (rad)
-_FOLLOW_HEADING_RAD = 0.3
+#: rule 2: the start turn switches to the left circle only when that saves this much path (m), and
+#: its side is chosen this long after the start (s), once the peers' messages are in (they come at
+#: 5 Hz); until then the UAV turns right, as the paper's
+_TURN_SAVING_M, _TURN_DECISION_S = 1.0, 1.0
+#: rule 4: a peer followed on the corridor has its radial line within this of ours (rad) and, while
+#: it cruises, its course within this of inbound on its line (rad)
+_FOLLOW_SPREAD_RAD, _FOLLOW_HEADING_RAD = 0.6, 0.3
 TURN_OUT_REASON = "corridor free from the other circle: turning out of the loop"   # rule 7 (not a new transition)
 #: rule 7 turns out at most once this many loops (s-turns by the Leave Point, not every few ticks),
 #: and only while the centre is on the side it turns to by less than the angle (rad; pi: behind)
@@ -290,8 +287,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         loop) is free, that circle is shorter than the rest of the loop and it is clear (rule 2's
         tests), turn out of the loop onto it and decide again at its Leave Point. True if switched.
         Our priority stays the loop anchor's, which the peers see (README, rule 7)."""
-        m = self.m
-        r_l = self.p.r_l_m
+        m, r_l = self.m, self.p.r_l_m
         e = wrap_pi(math.atan2(-y, -x) - th)   # > 0: the centre on our left
         if not (self.p.coordination.leave_tolerance_rad < (-e if m.ccw else e) < _TURN_OUT_LATEST_RAD):
             return False           # the centre must be on the side we would turn to
@@ -325,18 +321,22 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
     def _enter_ca(self, x: float, y: float, cause: str, blockers: list[int], reason: str) -> None:
         m = self.m
         fresh = m.mode not in (Mode.INITIAL_LOITER, Mode.COLLISION_AVOIDANCE)
-        # a refusal not already looping at the DP: from cruise, or at a Leave Point inside the DP (rule
-        # 2's or 7's circle, a corridor loop's end: those keep only s). It loops tangent to the radial
-        # line, not to the heading (a steered cruise came 0.2 rad off and cut 12 m inside: README 8),
-        # no nearer than the DP, whose loop keeps s and the hysteresis from the circle
-        at_dp = cause == "clearance" and not (m.mode is Mode.COLLISION_AVOIDANCE and m.ca_cause == "clearance")
-        super()._enter_ca(x, y, cause, blockers, reason)
-        if fresh or at_dp:
-            m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
-        if at_dp:
+        # rule 0: a refusal not already looping at the DP (from cruise, or at a Leave Point inside the
+        # DP: rule 2's or 7's circle, a corridor loop's end, which keep only s) loops tangent to the radial
+        # line (not the heading: a steered cruise cut 12 m inside, README 8), no nearer than the DP (s and
+        # the hysteresis from the circle). At a Leave Point that is a new circle, maybe beside peers looping
+        # at their DP: taken only clear of them by rule 2's tests, else we go on round ours (the paper's)
+        new = cause == "clearance" and not (m.mode is Mode.COLLISION_AVOIDANCE and m.ca_cause == "clearance")
+        if new:
             ph = m.line_phi = m.line_phi if math.isfinite(m.line_phi) else math.atan2(y, x)
             d = max(x * math.cos(ph) + y * math.sin(ph), self._d_dp_m)
-            m.loiter_cx, m.loiter_cy = right_loiter_centre(d * math.cos(ph), d * math.sin(ph), ph + math.pi, self.p.r_l_m)
+            c = right_loiter_centre(d * math.cos(ph), d * math.sin(ph), ph + math.pi, self.p.r_l_m)
+            new = fresh or self._other_circle_clear(c, x, y, self._peers)
+        super()._enter_ca(x, y, cause, blockers, reason)
+        if fresh or new:
+            m.ccw = False     # a new collision-avoidance loop is a right loiter, as the paper's
+        if new:
+            m.loiter_cx, m.loiter_cy = c
 
     def yielding_to(self, ax: float, ay: float, seen: Sequence[PeerState], margin_m: float = 0.0) -> list[int]:
         """The paper's yielding rule (its exemptions: :meth:`_exempt`); the peers followed are kept."""
