@@ -152,13 +152,13 @@ def run_cases(cases: list[dict]) -> list[dict]:
 def nmax_ring(c: float, n_limit: int = 60, t_max_s: float = 8000.0, strategy: str = "paper") -> dict:
     """tools/nmax.py's N_max at clearance ``c``: the paper airframe, R_o 1 km, N UAVs on a ring,
     the largest N of an unbroken run of successes from 2."""
-    from sitl.generate import make_scenario, ring_params, ring_starts
+    from sitl.generate import ring_params, ring_scenario
     from sitl.kinematic import simulate
 
     params = ring_params({"clearance_c": c, "strategy": strategy})
     best = 1
     for n in range(2, n_limit + 1):
-        sc = make_scenario(f"ring-{n}", params, ring_starts(n, params), dt_s=0.1, t_max_s=t_max_s, settle_s=0.0)
+        sc = ring_scenario(n, params, t_max_s=t_max_s)
         r = simulate(sc, record=False)
         on = len({tr.uav_id for tr in r.transitions if tr.mode == "ON_CIRCLE"})
         if not (on == n and r.violation_steps == 0 and r.bound_violations == 0):

@@ -95,3 +95,10 @@ def perturbed_ring_starts(n: int, params: LawParams, seed: int, radial_frac: flo
 def make_scenario(name: str, params: LawParams, starts: list[UavStart], dt_s: float = 0.05,
                   t_max_s: float = 4000.0, settle_s: float | None = 60.0) -> Scenario:
     return Scenario(name, params, tuple(starts), SimSettings(dt_s=dt_s, t_max_s=t_max_s, settle_s=settle_s))
+
+
+def ring_scenario(n: int, params: LawParams, seed: int | None = None, t_max_s: float = 8000.0) -> Scenario:
+    """The N_max ring of ``tools/nmax.py``: ``n`` starts on the plain ring, or on the perturbed ring of
+    ``seed``; step 0.1 s, nothing flown after the last join."""
+    starts = ring_starts(n, params) if seed is None else perturbed_ring_starts(n, params, seed)
+    return make_scenario(f"ring-{n}", params, starts, dt_s=0.1, t_max_s=t_max_s, settle_s=0.0)

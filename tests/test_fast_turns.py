@@ -111,12 +111,11 @@ def test_a_ring_of_38_keeps_its_loops_at_the_decision_point_apart():
     (less than 2 R_l + s): 3.4 m, s = 3 m. No two loops flown at once come within s of each other now
     (sitl.loops: their centres at least 2 R_l + s apart; 0.41 of that before), and every pass keeps
     s and the hysteresis."""
-    from sitl.generate import perturbed_ring_starts, ring_params
+    from sitl.generate import ring_params, ring_scenario
     from sitl.loops import NearestLoops
     p = ring_params({"clearance_c": 2.0, "strategy": "fast"})
     loops = NearestLoops(p)
-    res = simulate(make_scenario("ring-38", p, perturbed_ring_starts(38, p, 0), dt_s=0.1, t_max_s=8000.0,
-                                 settle_s=0.0), record=False, observe=loops)
+    res = simulate(ring_scenario(38, p, seed=0), record=False, observe=loops)
     assert len({t.uav_id for t in res.transitions if t.mode == "ON_CIRCLE"}) == 38
     assert res.violation_steps == 0 and res.bound_violations == 0
     assert loops.fraction >= 1.0, loops.what

@@ -32,13 +32,12 @@ _CASES: dict[str, list] = {}
 
 
 def _ring(job: tuple[int, int, str]) -> tuple[str, float, tuple, float]:
-    from sitl.generate import make_scenario, perturbed_ring_starts, ring_params
+    from sitl.generate import ring_params, ring_scenario
     from sitl.kinematic import simulate
     n, seed, strategy = job
     p = ring_params({"clearance_c": 2.0, "strategy": strategy})
     watch = NearestLoops(p)
-    r = simulate(make_scenario(f"ring-{n}", p, perturbed_ring_starts(n, p, seed), dt_s=0.1, t_max_s=8000.0,
-                               settle_s=0.0), record=False, observe=watch)
+    r = simulate(ring_scenario(n, p, seed), record=False, observe=watch)
     return f"N={n:3d} seed {seed}", watch.fraction, watch.what, r.min_sep_m / p.safety_distance_m
 
 

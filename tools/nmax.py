@@ -25,15 +25,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.law.params import LawParams  # noqa: E402
 from companion.scenario import clearance_n_max  # noqa: E402
-from sitl.generate import make_scenario, perturbed_ring_starts, ring_params, ring_starts  # noqa: E402
+from sitl.generate import ring_params, ring_scenario  # noqa: E402
 from sitl.kinematic import simulate  # noqa: E402
 
 
 
 def trial(n: int, params: LawParams, t_max_s: float, seed: int | None = None) -> tuple[bool, str]:
-    starts = ring_starts(n, params) if seed is None else perturbed_ring_starts(n, params, seed)
-    sc = make_scenario(f"ring-{n}", params, starts, dt_s=0.1, t_max_s=t_max_s, settle_s=0.0)
-    r = simulate(sc, record=False)
+    r = simulate(ring_scenario(n, params, seed, t_max_s), record=False)
     on = len({tr.uav_id for tr in r.transitions if tr.mode == "ON_CIRCLE"})
     ok = on == n and r.violation_steps == 0 and r.bound_violations == 0
     ring = "ring" if seed is None else f"perturbed ring seed {seed}"
