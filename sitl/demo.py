@@ -182,8 +182,13 @@ def run(args: argparse.Namespace) -> int:
         swarm.stop()
     rows = read_trajectory(out / "truth.csv")
     sim_error = getattr(swarm.sitl, "error", None)
-    if not rows:
+    source = ("jsbsim+companions" if backend is None else
+              "px4-sih+companions" if px4 else f"arduplane-{args.fdm}+companions")
+    if not rows:        # (the takeoff failed): the summary still says why, for scripts and tests
         console.print("[red]no truth recorded[/]" + (f": {sim_error}" if sim_error else ""))
+        write_summary(out / "summary.json", {"run": {
+            "ok": False, "scenario": sc.name, "source": source, "strategy": sc.params.coordination.strategy,
+            "simulator_error": str(sim_error) if sim_error else "no truth recorded"}})
         return EXIT_FAIL
     if sim_error:
         console.print(f"[red]simulator error[/]: {sim_error}")
@@ -199,8 +204,7 @@ def run(args: argparse.Namespace) -> int:
     summary["run"]["truth_samples_course_rate_over_1p1_omega_max"] = sum(
         1 for r in rows if r[7] and abs(r[6]) > 1.1 * w_max)
     summary["run"]["scenario"] = sc.name
-    summary["run"]["source"] = ("jsbsim+companions" if backend is None else
-                                "px4-sih+companions" if px4 else f"arduplane-{args.fdm}+companions")
+    summary["run"]["source"] = source
     summary["run"]["scale_k"] = k
     summary["run"]["strategy"] = sc.params.coordination.strategy
     summary["run"]["speedup_requested"] = args.speedup

@@ -118,7 +118,9 @@ class Px4Backend:
             # done: out of AUTO.TAKEOFF and near the mission height (its companion may have engaged already)
             while not all(g.mode() not in ("AUTO.TAKEOFF", "?") and g.snapshot().rel_alt_m > 0.7 * self.sc.mission_alt_m
                           for g in self.gcs):
-                if time.monotonic() > end or self._stop.is_set():
+                if self._stop.is_set():
+                    return          # stopped (a fault seen by _update, or the run's end): not a timeout
+                if time.monotonic() > end:
                     raise RuntimeError("not every aircraft finished its takeoff in 240 s")
                 self._update()
                 time.sleep(0.2)
@@ -140,7 +142,8 @@ class Px4Backend:
                     next_t += self.sample_s
                 time.sleep(0.02)
         except Exception as exc:  # noqa: BLE001 - reported through .error, as the other backends do
-            self.error = str(exc)
+            if self.error is None:      # the first cause wins: a PX4 fault stops the run, then this thread
+                self.error = str(exc)
 
     def _update(self) -> None:
         cx, cy = self.sc.params.circle.center_m
