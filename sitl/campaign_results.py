@@ -16,6 +16,9 @@ from .generate import ring_params
 #: issue 12's target for the worst swarm (time all on the circle / bound); the summary says what the
 #: swarms beyond it waited for
 TAIL_RATIO = 1.6
+#: bands of crowding, N over the clearance rule's capacity ``floor(2 pi R_o / (c l_a + s))``: the waits
+#: the clearance rule imposes grow as the circle fills (the campaign draws N <= n_frac_cap N_cap)
+CROWDING_BANDS = ((0.0, 0.25), (0.25, 0.5), (0.5, math.inf))
 
 # ----------------------------------------------------------------------------- outputs
 
@@ -62,9 +65,19 @@ def summarize_rows(rows: list[dict]) -> dict:
         out["ratio_alone_median"] = _quantile(alone, 0.5)
         out["ratio_alone_max"] = max(alone)
         out["runs_alone_beyond_tail_ratio"] = sum(1 for x in alone if x > TAIL_RATIO)
+    out["by_crowding"] = [_band(rows, lo, hi) for lo, hi in CROWDING_BANDS]
     if len(strategies) > 1:
         out["by_strategy"] = {k: summarize_rows([r for r in rows if str(r.get("strategy")) == k]) for k in strategies}
     return out
+
+
+def _band(rows: list[dict], lo: float, hi: float) -> dict:
+    """The ratio over the swarms with ``lo <= N / N_cap < hi``."""
+    xs = [r["ratio"] for r in rows if r.get("ratio") is not None and r.get("n") and r.get("n_cap")
+          and lo <= r["n"] / r["n_cap"] < hi]
+    return {"n_over_cap_from": lo, "n_over_cap_to": None if math.isinf(hi) else hi, "runs": len(xs),
+            "ratio_median": _quantile(xs, 0.5), "ratio_p90": _quantile(xs, 0.9), "ratio_p99": _quantile(xs, 0.99),
+            "ratio_max": max(xs) if xs else None, "beyond_tail_ratio": sum(1 for x in xs if x > TAIL_RATIO)}
 
 
 def write_csv(path: Path, rows: Iterable[dict]) -> None:
@@ -225,6 +238,12 @@ def _print(s: dict, out: Path) -> None:
         c.print(f"each UAV alone, the slowest / bound: median {f(s['ratio_alone_median'])}, max "
                 f"{f(s['ratio_alone_max'])}; beyond {s.get('tail_ratio', TAIL_RATIO):g}x alone: "
                 f"{s['runs_alone_beyond_tail_ratio']} runs")
+    for b in s.get("by_crowding") or []:
+        if b["runs"]:
+            to = "" if b["n_over_cap_to"] is None else f"{b['n_over_cap_to']:g}"
+            c.print(f"  N / capacity {b['n_over_cap_from']:g}-{to}: {b['runs']} runs, ratio median "
+                    f"{f(b['ratio_median'])}, p90 {f(b['ratio_p90'])}, p99 {f(b['ratio_p99'])}, max "
+                    f"{f(b['ratio_max'])}; {b['beyond_tail_ratio']} beyond {s.get('tail_ratio', TAIL_RATIO):g}x")
     by = s.get("by_strategy") or {}
     for name in sorted(by) if len(by) > 1 else []:
         b = by[name]

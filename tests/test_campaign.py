@@ -211,8 +211,17 @@ def test_each_row_says_what_its_last_uav_waited_for_and_alone_how_long_it_would_
     tail = [r for r in rows if r["ratio"] and float(r["ratio"]) > 1.6]
     assert summary["tail_runs"] == len(tail) == sum(summary["tail_last_waited_for"].values())
     assert summary["runs_alone_beyond_tail_ratio"] == sum(float(r["ratio_alone"]) > 1.6 for r in rows if r["ratio_alone"])
+    # the ratio by crowding, N over the clearance capacity: the bands split the swarms flown
+    bands = summary["by_crowding"]
+    flown = [r for r in rows if r["ratio"]]
+    assert sum(b["runs"] for b in bands) == len(flown) and sum(b["beyond_tail_ratio"] for b in bands) == len(tail)
+    for b in bands:
+        hi = b["n_over_cap_to"] or float("inf")
+        xs = [float(r["ratio"]) for r in flown if b["n_over_cap_from"] <= int(r["n"]) / int(r["n_cap"]) < hi]
+        assert b["runs"] == len(xs)
+        assert b["ratio_max"] == (pytest.approx(max(xs), abs=1e-5) if xs else None)    # (the CSV rounds)
     printed = capsys.readouterr().out
-    assert "waited for" in printed and "alone" in printed
+    assert "waited for" in printed and "alone" in printed and "N / capacity" in printed
     # without --alone the two columns stay empty and nothing extra is flown
     main(["campaign", "--runs", "2", "--seed", "4", "--n", "3-6", "--quiet", "--no-plots", "--out", str(tmp_path / "b")])
     assert all(r["ratio_alone"] == "" and r["wait_s"] == "" for r in _rows(tmp_path / "b"))
