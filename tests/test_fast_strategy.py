@@ -225,34 +225,47 @@ def test_predicted_passing_counts_the_loop_each_may_begin_on_its_right():
         assert not clear_at_dp(2.0 * r_l + base - 10.0, side)
 
 
-def test_a_final_arc_is_held_in_the_disc_on_its_chord_and_only_a_pose_on_such_an_arc_has_one():
-    """Rules 5 and 6 place a final arc in the disc whose diameter is its chord, FCP to arrival point
-    (or the rest of it, from a pose on it): every point of the ideal arc lies in it, the arrival
-    point on its edge. A pose whose right circle is not R_o + R_l out is on no final arc."""
+def test_a_final_arc_is_held_piece_by_piece_in_the_discs_on_their_chords_and_only_a_pose_on_such_an_arc_has_them():
+    """Rules 5 and 6 place a final arc, FCP to arrival point (or the rest of it, from a pose on it), in
+    the discs whose diameters are the chords of its equal pieces, each piece dated in turn: every point
+    of the ideal arc lies in its piece's disc, the arrival point on the last one's edge, the discs
+    smaller than the whole arc's. A pose whose right circle is not R_o + R_l out is on no final arc."""
+    from companion.law.fast_rules import _ARC_PARTS
     p = _params("fast")
     law = CoordinationLaw(1, p)
     r_l, r_o, phi = p.r_l_m, p.circle.radius_m, 0.7
     fcp = (p.d_fcp_m * math.cos(phi), p.d_fcp_m * math.sin(phi))
     c = (fcp[0] - r_l * math.sin(phi), fcp[1] + r_l * math.cos(phi))      # the final turn's centre
     start = math.atan2(fcp[1] - c[1], fcp[0] - c[0])
+    v = p.airframe.v_c_mps
     for k in range(0, 10):                 # from the FCP, and from poses along the arc
         a0 = start - k * p.psi_rad / 10.0
         x, y = c[0] + r_l * math.cos(a0), c[1] + r_l * math.sin(a0)
         th = a0 - math.pi / 2             # clockwise about c
-        mx, my, rad = law._arc_disc(x, y, th)
-        rest = [a0 - (a0 - (start - p.psi_rad)) * i / 50.0 for i in range(51)]
-        far = max(math.hypot(c[0] + r_l * math.cos(a) - mx, c[1] + r_l * math.sin(a) - my) for a in rest)
-        assert far <= rad + 1e-6
-        end = (c[0] + r_l * math.cos(rest[-1]), c[1] + r_l * math.sin(rest[-1]))
+        discs, length = law._arc_parts(x, y, th)
+        assert len(discs) == _ARC_PARTS and length == pytest.approx(r_l * p.psi_rad * (1 - k / 10.0))
+        sweep = a0 - (start - p.psi_rad)
+        for i, (mx, my, rad) in enumerate(discs):
+            piece = [a0 - sweep * (i + f / 20.0) / _ARC_PARTS for f in range(21)]
+            far = max(math.hypot(c[0] + r_l * math.cos(a) - mx, c[1] + r_l * math.sin(a) - my) for a in piece)
+            assert far <= rad + 1e-6 and rad < r_l * math.sin(0.5 * sweep) + 1e-9
+        end = (c[0] + r_l * math.cos(start - p.psi_rad), c[1] + r_l * math.sin(start - p.psi_rad))
         assert math.hypot(*end) == pytest.approx(r_o, abs=1e-6)             # the arrival point
+        mx, my, rad = discs[-1]
         assert math.hypot(end[0] - mx, end[1] - my) == pytest.approx(rad, abs=1e-6)
+        # the track dates the pieces in turn at v; the last lasts a whole arc's time
+        track = law._track(x, y, v, True, True, th)
+        assert [c for t in track for c in t[2:4]] == pytest.approx([c for d in discs for c in d[:2]])
+        assert track[0][0] == 0.0 and track[-1][1] == pytest.approx(p.l_a_m / v)
         if k == 0:
-            assert rad == pytest.approx(r_l * math.sin(0.5 * p.psi_rad)) and rad < 0.5 * p.l_a_m
-            # the whole arc's disc as the rules take it for a radial line (turned from the line at 0)
-            assert law._line_arc_disc(math.cos(phi), math.sin(phi)) == pytest.approx((mx, my, rad))
+            # the whole arc as the rules take it for a radial line from beyond the FCP (turned from the line at 0)
+            out = law._track(fcp[0] * 1.2, fcp[1] * 1.2, v, True, False)
+            t_f = 0.2 * p.d_fcp_m / v
+            assert [c for t in out[1:] for c in t[2:4]] == pytest.approx([c for d in discs for c in d[:2]])
+            assert [t[0] for t in out[1:]] == pytest.approx([t_f + i * p.l_a_m / v / _ARC_PARTS for i in range(_ARC_PARTS)])
     # off any final arc: heading inbound 300 m outside the FCP, or on the FCP heading outbound
-    assert law._arc_disc(fcp[0] * 1.3, fcp[1] * 1.3, phi + math.pi) is None
-    assert law._arc_disc(fcp[0], fcp[1], phi) is None
+    assert law._arc_parts(fcp[0] * 1.3, fcp[1] * 1.3, phi + math.pi) is None
+    assert law._arc_parts(fcp[0], fcp[1], phi) is None
 
 
 def test_a_looping_peer_beside_our_path_counts_against_the_right_loop_we_may_begin():

@@ -10,7 +10,7 @@ gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no
    leaves, a UAV in its initial right loiter switches to the *left* circle through its pose once that
    reaches the radial line sooner, keeps the circle's margin, stays ``2 R_l + s`` (centre to centre)
    from both circles through every visible peer's pose and ``3 R_l + s`` from the path of every peer
-   flying in; its anchor is then that circle's Leave Point. A UAV that started facing the centre
+   cruising in (``2 R_l + s`` from the centres of a committed peer's final turn); its anchor is then that circle's Leave Point. A UAV that started facing the centre
    just past its Leave Point leaves from where it is then, as from a Leave Point.
 3. **Speed for a free slot.** In cruise the fastest speed in ``[v_min, v_max]`` at which the
    clearance rule, predicted at the Decision Point from the peers' slots (moving at ``omega_c``),
@@ -41,10 +41,10 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from .geometry import (TWO_PI, corridor_segment, dist_point_segment, leave_point, left_leave_point,
-                       left_loiter_centre, right_loiter_centre, wrap_2pi, wrap_pi)
+from .geometry import (TWO_PI, arc_discs, leave_point, left_leave_point, left_loiter_centre,
+                       right_loiter_centre, wrap_2pi, wrap_pi)
 from .fast_arrival import ArrivalRules, arc_speed_mps
-from .fast_rules import FastPredictions
+from .fast_rules import _ARC_PARTS, FastPredictions
 from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
 from .state import NAN, Memory, visible
 from .params import LawParams
@@ -98,9 +98,8 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         self._ahead: tuple[float, float, float] | None = None
         self._heard: Sequence[PeerState] = ()
         self._xy = (0.0, 0.0)
-        # rules 5 and 6: the disc on the final arc's chord (FCP to arrival point) of the line at angle 0
-        f_m, a_x, a_y = params.d_fcp_m, r_o * math.cos(params.arrival_offset_rad), r_o * math.sin(params.arrival_offset_rad)
-        self._arc0 = (0.5 * (f_m + a_x), 0.5 * a_y, 0.5 * math.hypot(f_m - a_x, a_y))
+        # rules 5 and 6: the discs on the chords of the final arc's pieces (FCP to arrival point), line at angle 0
+        self._arc0_parts = arc_discs(params.d_fcp_m, params.r_l_m, params.r_l_m, -0.5 * math.pi, params.psi_rad, _ARC_PARTS)
         self._traffic_r = None if k.fast_traffic_reach <= 1.0 else k.fast_traffic_reach * params.detection_range_m
         self._turn_out_s = _TURN_OUT_EVERY_LOOPS * TWO_PI * params.r_l_m / self._v_arc   # rule 7's least interval
         # the Decision Point where a loop begun keeps s and the hysteresis from the circle (the paper's: s;
@@ -253,31 +252,6 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         arc to its Leave Point ``lp``, then the straight line in, in metres (rules 2 and 7)."""
         to_c = math.atan2(-lp[1], -lp[0])
         return self.p.r_l_m * wrap_2pi(to_c - th if ccw else th - to_c), math.hypot(*lp)
-
-    def _other_circle_clear(self, cl: tuple[float, float], x: float, y: float, peers: Sequence[PeerState]) -> bool:
-        """Rule 2's tests of a loiter circle about ``cl`` through our pose (rules 2 and 7): it keeps
-        ``s`` from the objective circle's margin (centre at least ``R_o + R_l + s`` out), ``2 R_l + s``
-        (centre to centre) from both loiter circles through every visible peer's pose, and ``3 R_l +
-        s`` from the path of every peer flying in."""
-        if math.hypot(*cl) < self._clear_centre_m + self.p.coordination.dp_tolerance_m:
-            return False
-        r_l = self.p.r_l_m
-        clear2 = self._circle_clear_m ** 2
-        for j in visible(x, y, peers, self.p.detection_range_m, self.uav_id):
-            if j.mode is Mode.ON_CIRCLE:
-                continue
-            if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.theta_rad)):
-                return False
-            sj, cj = math.sin(j.theta_rad), math.cos(j.theta_rad)
-            for cx, cy in ((j.x_m + r_l * sj, j.y_m - r_l * cj), (j.x_m - r_l * sj, j.y_m + r_l * cj)):
-                if (cx - cl[0]) ** 2 + (cy - cl[1]) ** 2 < clear2:
-                    return False
-            if j.mode is Mode.CRUISE or j.mode is Mode.FINAL_APPROACH:
-                # a peer flying in: our circle keeps off its path by s plus its loops' reach
-                seg = corridor_segment(j.x_m, j.y_m, self.p.d_fcp_m)
-                if dist_point_segment(cl[0], cl[1], *seg) < 3.0 * r_l + self.p.safety_distance_m + self._hyst_m:
-                    return False
-        return True
 
     # ------------------------------------------------------------------ rule 7: out of a loop
 

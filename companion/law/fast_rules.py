@@ -7,7 +7,7 @@ import math
 from typing import Iterator
 
 from .state import circle_angle, visible
-from .geometry import TWO_PI, dist_point_segment, in_arc_behind, wrap_2pi
+from .geometry import TWO_PI, arc_discs, corridor_segment, dist_point_segment, in_arc_behind, wrap_2pi
 from .types import Mode, PeerState
 
 #: speeds tried by the slot prediction, from the fastest down
@@ -17,66 +17,102 @@ _SPEED_STEPS = 16
 #: 0.6 114, 0.9 109, 1.2 106, 1.4 102, against 126 without; this code at 1.4, 103)
 _STEER_MAX_RAD = 1.4
 _STEER_STEPS = 4
+#: rule 5 dates a final arc by this many pieces, each in the disc on its chord
+_ARC_PARTS = 4
 _STEER_OFFSETS = tuple(d for k in range(1, _STEER_STEPS + 1) for d in (k * _STEER_MAX_RAD / _STEER_STEPS,
                                                                         -k * _STEER_MAX_RAD / _STEER_STEPS))
 
 
 class FastPredictions:
-    """Rules 3, 5, 6 and 8 of the fast strategy (see companion/law/fast.py)."""
+    """Rules 3, 5, 6 and 8 of the fast strategy, and rule 2's test of a circle (see companion/law/fast.py)."""
+
+    # ------------------------------------------------------------------ rules 0, 2 and 7: a new circle
+
+    def _other_circle_clear(self, cl: tuple[float, float], x: float, y: float, peers) -> bool:
+        """Rule 2's tests of a loiter circle about ``cl`` through our pose (rules 0, 2, 7): centre at least
+        ``R_o + R_l + s`` out; ``2 R_l + s`` (centre to centre, and the hysteresis) from both loiter circles
+        through every visible peer's pose; ``3 R_l + s`` from the path of every peer cruising in (its
+        loops' reach). A peer committed to its final approach never loops or turns left: ``2 R_l + s``
+        from the centres of the right turns along the rest of its path (to its FCP, then its final turn)."""
+        p = self.p
+        if math.hypot(*cl) < self._clear_centre_m + p.coordination.dp_tolerance_m:
+            return False
+        r_l, clear_m = p.r_l_m, self._circle_clear_m
+        for j in visible(x, y, peers, p.detection_range_m, self.uav_id):
+            if j.mode is Mode.ON_CIRCLE:
+                continue
+            if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.theta_rad)):
+                return False
+            sj, cj = r_l * math.sin(j.theta_rad), r_l * math.cos(j.theta_rad)
+            if j.mode is Mode.FINAL_APPROACH:
+                d = math.hypot(j.x_m, j.y_m)
+                if d > p.d_fcp_m:     # inbound on its radial: the centres from here to its FCP's
+                    k, nx, ny = p.d_fcp_m / d, -r_l * j.y_m / d, r_l * j.x_m / d
+                    seg = (j.x_m + nx, j.y_m + ny, j.x_m * k + nx, j.y_m * k + ny)
+                else:                 # in its final turn: that turn's centre
+                    seg = (j.x_m + sj, j.y_m - cj) * 2
+                if dist_point_segment(cl[0], cl[1], *seg) < clear_m:
+                    return False
+                continue
+            for cx, cy in ((j.x_m + sj, j.y_m - cj), (j.x_m - sj, j.y_m + cj)):
+                if math.hypot(cx - cl[0], cy - cl[1]) < clear_m:
+                    return False
+            if j.mode is Mode.CRUISE:     # flying in: off its path by s plus its loops' reach
+                seg = corridor_segment(j.x_m, j.y_m, p.d_fcp_m)
+                if dist_point_segment(cl[0], cl[1], *seg) < 3.0 * r_l + p.safety_distance_m + self._hyst_m:
+                    return False
+        return True
 
     # ------------------------------------------------------------------ rule 5: predicted passing
 
-    def _arc_disc(self, x: float, y: float, th: float) -> tuple[float, float, float] | None:
-        """``(centre x, centre y, radius)`` of the disc that holds the rest of a final arc flown from
-        the pose ``(x, y, th)``: the right turn about ``c = (x, y) + R_l (sin th, -cos th)`` to the
-        arrival point ``a = c R_o / |c|``. Less than half a turn, so the arc lies in the disc on its
-        chord as a diameter (for the whole arc from the FCP, radius ``R_l sin(psi / 2)``, about half
-        of ``l_a``). None unless the pose is on a final arc: ``c`` is ``R_o + R_l`` out within 5 % of
-        R_l, and the turn still to fly to the arrival point at most ``psi`` (and 0.05 rad)."""
+    def _arc_parts(self, x: float, y: float, th: float) -> tuple[list[tuple[float, float, float]], float] | None:
+        """The rest of a final arc flown from the pose ``(x, y, th)``, the right turn about ``c = (x, y) +
+        R_l (sin th, -cos th)`` to the arrival point ``c R_o / |c|``: the discs of its
+        :data:`_ARC_PARTS` pieces (:func:`arc_discs`) and its length (m). None unless the pose is on a
+        final arc: ``c`` is ``R_o + R_l`` out within 5 % of R_l, and the turn still to fly to the
+        arrival point at most ``psi`` (and 0.05 rad)."""
         p = self.p
         r_l = p.r_l_m
         cx, cy = x + r_l * math.sin(th), y - r_l * math.cos(th)
-        dc = math.hypot(cx, cy)
-        if abs(dc - p.circle.radius_m - r_l) > 0.05 * r_l:
+        if abs(math.hypot(cx, cy) - p.circle.radius_m - r_l) > 0.05 * r_l:
             return None
-        k = p.circle.radius_m / dc
-        ax, ay = cx * k, cy * k
         # clockwise about c from the pose to the arrival point (c's point nearest the centre)
-        if wrap_2pi(math.atan2(y - cy, x - cx) - math.atan2(-cy, -cx)) > p.psi_rad + 0.05:
+        a0 = math.atan2(y - cy, x - cx)
+        sweep = wrap_2pi(a0 - math.atan2(-cy, -cx))
+        if sweep > p.psi_rad + 0.05:
             return None
-        return 0.5 * (x + ax), 0.5 * (y + ay), 0.5 * math.hypot(x - ax, y - ay)
-
-    def _line_arc_disc(self, cos_phi: float, sin_phi: float) -> tuple[float, float, float]:
-        """:meth:`_arc_disc` of the whole final arc, from the FCP of the radial line at polar angle
-        ``phi``: the disc of the line at angle 0 (``_arc0``, made once), turned to ``phi``."""
-        mx, my, rad = self._arc0
-        return cos_phi * mx - sin_phi * my, sin_phi * mx + cos_phi * my, rad
+        return arc_discs(cx, cy, r_l, a0, max(sweep, 1e-9), _ARC_PARTS), r_l * sweep
 
     def _track(self, x: float, y: float, v: float, committed: bool, turning: bool,
                th: float = math.nan) -> list[tuple]:
         """The nominal future of a UAV flying straight in along its radial line at ``v``, then its final
-        arc (the disc of :meth:`_arc_disc`), then on the circle (gone): pieces
-        ``(t0_s, t1_s, x0, y0, vx, vy, radius_m, reach_m)``, ``reach_m`` being how far a loop it may
-        begin there can take it (2 R_l before its Decision Point: :meth:`_shapes` places that loop on
-        its right; 0 once ``committed`` to its final approach: that never loops). ``turning``:
-        already in its final arc here, with heading ``th`` (off its arc's circle: a disc of l_a about it)."""
+        arc (its :data:`_ARC_PARTS` pieces in turn, each in the disc on its chord), then on the circle
+        (gone): pieces ``(t0_s, t1_s, x0, y0, vx, vy, radius_m, reach_m)``, ``reach_m`` being how far a
+        loop it may begin there can take it (2 R_l before its Decision Point: :meth:`_shapes` places
+        that loop on its right; 0 once ``committed`` to its final approach: that never loops).
+        ``turning``: already in its final arc here, with heading ``th`` (off its arc's circle: a disc
+        of l_a about it). The arc's last piece lasts until a whole arc's time (``l_a / v``)."""
         p = self.p
         v = max(v, p.airframe.v_min_mps)
         arc_s = p.l_a_m / v
         if turning:
-            disc = self._arc_disc(x, y, th) if math.isfinite(th) else None
-            cx, cy, rad = disc if disc is not None else (x, y, p.l_a_m)
-            return [(0.0, arc_s, cx, cy, 0.0, 0.0, rad, 0.0)]
+            parts = self._arc_parts(x, y, th) if math.isfinite(th) else None
+            if parts is None:
+                return [(0.0, arc_s, x, y, 0.0, 0.0, p.l_a_m, 0.0)]
+            h = parts[1] / (_ARC_PARTS * v)
+            return [(k * h, (k + 1) * h if k < _ARC_PARTS - 1 else arc_s, cx, cy, 0.0, 0.0, rad, 0.0)
+                    for k, (cx, cy, rad) in enumerate(parts[0])]
         d = math.hypot(x, y)
         t_f = max(0.0, d - p.d_fcp_m) / v
         ux, uy = -x / d, -y / d
-        cx, cy, rad = self._line_arc_disc(-ux, -uy)
-        arc = (t_f, t_f + arc_s, cx, cy, 0.0, 0.0, rad, 0.0)
+        h = arc_s / _ARC_PARTS
+        arc = [(t_f + k * h, t_f + (k + 1) * h, -ux * mx + uy * my, -uy * mx - ux * my, 0.0, 0.0, rad, 0.0)
+               for k, (mx, my, rad) in enumerate(self._arc0_parts)]
         if committed:
-            return [(0.0, t_f, x, y, ux * v, uy * v, 0.0, 0.0), arc]
+            return [(0.0, t_f, x, y, ux * v, uy * v, 0.0, 0.0)] + arc
         t_dp = max(0.0, d - self._d_dp_m) / v
         return [(0.0, t_dp, x, y, ux * v, uy * v, 0.0, 2.0 * p.r_l_m),
-                (t_dp, t_f, x + ux * v * t_dp, y + uy * v * t_dp, ux * v, uy * v, 0.0, 0.0), arc]
+                (t_dp, t_f, x + ux * v * t_dp, y + uy * v * t_dp, ux * v, uy * v, 0.0, 0.0)] + arc
 
     def _passes_clear(self, ax: float, ay: float, j: PeerState, margin_m: float = 0.0) -> bool:
         """Rule 5: j flies straight in (cruise or final approach) and, at the speeds both fly now, the
@@ -170,7 +206,7 @@ class FastPredictions:
         """Rule 6: j loops on a loiter circle (initial loiter or collision avoidance) and our whole
         path to the circle stays clear of that circle by s, and so does any loop we may begin (before
         our Decision Point a right loop: a disc of R_l centred R_l to the right of our path; none
-        after; our final arc in the disc on its chord: :meth:`_arc_disc`). While j
+        after; our final arc's pieces, each in the disc on its chord: :func:`arc_discs`). While j
         loops nothing of ours can come near it; when it leaves, it decides by the rules with us in
         view, as any UAV at its Leave Point."""
         if j.mode is not Mode.INITIAL_LOITER and j.mode is not Mode.COLLISION_AVOIDANCE:
@@ -186,7 +222,8 @@ class FastPredictions:
         r_l = p.r_l_m
         dp = (ax * self._d_dp_m / d, ay * self._d_dp_m / d)
         fcp = (ax * p.d_fcp_m / d, ay * p.d_fcp_m / d)
-        arc = self._line_arc_disc(ax / d, ay / d)      # our final arc
+        c, sn = ax / d, ay / d      # our final arc: its pieces' discs, turned to our line
+        arc = [(c * mx - sn * my, sn * mx + c * my, rad) for (mx, my, rad) in self._arc0_parts]
         base = r_l + p.safety_distance_m + self._hyst_m + margin_m
         # a loop we begin before our DP is a right loop: its circle's centre R_l to the right of our path
         rx, ry = -ay / d * r_l, ax / d * r_l
@@ -197,8 +234,9 @@ class FastPredictions:
                 return False
             if dist_point_segment(cx, cy, dp[0], dp[1], fcp[0], fcp[1]) < base:
                 return False
-            if math.hypot(cx - arc[0], cy - arc[1]) < base + arc[2]:
-                return False
+            for (mx, my, rad) in arc:
+                if math.hypot(cx - mx, cy - my) < base + rad:
+                    return False
         return True
 
     # ------------------------------------------------------------------ rule 3: speed for a free slot

@@ -137,3 +137,14 @@ def left_leave_point(cx_m: float, cy_m: float, r_l_m: float) -> tuple[float, flo
 def left_loiter_centre(x_m: float, y_m: float, theta_rad: float, r_l_m: float) -> tuple[float, float]:
     """Centre of the counter-clockwise loiter circle through ``(x, y)`` with heading ``theta``."""
     return x_m - r_l_m * math.sin(theta_rad), y_m + r_l_m * math.cos(theta_rad)
+
+
+def arc_discs(cx_m: float, cy_m: float, r_m: float, a0_rad: float, sweep_rad: float,
+              parts: int) -> list[tuple[float, float, float]]:
+    """The discs ``(x, y, radius)`` that hold ``parts`` equal pieces of the arc of radius ``r`` about
+    ``c``, flown clockwise from polar angle ``a0`` (about ``c``) through ``sweep`` (less than half a
+    turn): each piece lies in the disc on its chord as a diameter."""
+    h = sweep_rad / parts
+    rad = r_m * math.sin(0.5 * h)
+    return [(cx_m + r_m * math.cos(a0_rad - (k + 0.5) * h) * math.cos(0.5 * h),
+             cy_m + r_m * math.sin(a0_rad - (k + 0.5) * h) * math.cos(0.5 * h), rad) for k in range(parts)]
