@@ -161,3 +161,33 @@ def test_a_refusal_at_a_leave_point_inside_the_decision_point_loops_there_only_c
             assert math.hypot(ours[0] - theirs[0], ours[1] - theirs[1]) >= 2 * r_l + s + k.block_hysteresis_m
         else:
             assert not m.ccw and math.hypot(m.loiter_cx - dp_loop[0], m.loiter_cy - dp_loop[1]) < 1e-6
+
+
+def test_a_new_circle_keeps_2_r_l_plus_s_from_a_committed_peers_remaining_turns_and_3_r_l_from_a_cruising_peers_path():
+    """Rules 0, 2 and 7 test a circle they would take against the peers. A peer committed to its final
+    approach never loops nor turns left: the circle needs only 2 R_l + s (and the hysteresis) from the
+    centres of the right turns along the rest of its path, so it keeps s from that path, though it be
+    nearer than 3 R_l + s to the peer (the reach a cruising peer's loops need, and still get)."""
+    from companion.law.geometry import right_loiter_centre
+    from companion.law.types import PeerState
+    p = _params("fast")
+    law = CoordinationLaw(1, p)
+    r_l, need = p.r_l_m, law._circle_clear_m
+    reach = 3.0 * r_l + p.safety_distance_m + p.coordination.block_hysteresis_m
+    d = p.d_fcp_m + 300.0                # inbound on the radial at polar angle 0, 300 m before its FCP
+    for mode, clear in ((Mode.FINAL_APPROACH, True), (Mode.CRUISE, False)):
+        j = PeerState(2, d, 0.0, math.pi, mode, d, 0.0, 0.1 if mode is Mode.FINAL_APPROACH else math.nan, 30.0)
+        # its right turns' centres run from (d, R_l) to (d_fcp, R_l); a circle centred D below them
+        for dd, ok in ((need + 1.0, clear), (need - 1.0, False)):
+            cl = (d - 150.0, r_l - dd)
+            assert math.hypot(cl[0] - d, cl[1]) < reach
+            assert law._other_circle_clear(cl, cl[0], cl[1] - r_l, (j,)) is ok, (mode, dd)
+    # in its final turn: the turn's own centre counts, and nothing else
+    cf = right_loiter_centre(p.d_fcp_m, 0.0, math.pi, r_l)
+    a = math.atan2(-cf[1], -cf[0]) + 0.5 * p.psi_rad       # half-way round the final arc, clockwise
+    x, y = cf[0] + r_l * math.cos(a), cf[1] + r_l * math.sin(a)
+    j = PeerState(2, x, y, a - 0.5 * math.pi, Mode.FINAL_APPROACH, x, y, 0.1, 30.0)
+    u = math.hypot(*cf)
+    for dd, ok in ((need + 1.0, True), (need - 1.0, False)):
+        cl = (cf[0] * (1.0 + dd / u), cf[1] * (1.0 + dd / u))      # straight out from the turn's centre
+        assert law._other_circle_clear(cl, cl[0], cl[1] - r_l, (j,)) is ok, dd
