@@ -163,25 +163,39 @@ def test_a_refusal_at_a_leave_point_inside_the_decision_point_loops_there_only_c
             assert not m.ccw and math.hypot(m.loiter_cx - dp_loop[0], m.loiter_cy - dp_loop[1]) < 1e-6
 
 
-def test_a_new_circle_keeps_2_r_l_plus_s_from_a_committed_peers_remaining_turns_and_3_r_l_from_a_cruising_peers_path():
-    """Rules 0, 2 and 7 test a circle they would take against the peers. A peer committed to its final
-    approach never loops nor turns left: the circle needs only 2 R_l + s (and the hysteresis) from the
-    centres of the right turns along the rest of its path, so it keeps s from that path, though it be
-    nearer than 3 R_l + s to the peer (the reach a cruising peer's loops need, and still get)."""
+def test_a_new_circle_keeps_2_r_l_plus_s_from_the_right_turns_of_a_peer_inbound_and_3_r_l_from_a_peer_off_its_line():
+    """Rules 0, 2 and 7 test a circle they would take against the peers. A peer inbound on its radial
+    loops, if ever, to its right (a committed one never): the circle needs 2 R_l + s (and the
+    hysteresis) from the centres of the right turns along the rest of its path, so it keeps s from
+    any loop there, and, from a cruising peer, R_l + s from its path, though it be nearer than the
+    3 R_l + s all round that a peer off its radial line still gets (a pad of 2 R_l sin(0.025) for a
+    cruising peer's course, up to 0.05 rad off inbound)."""
+    from companion.law.fast_rules import _RADIAL_HEADING_RAD
     from companion.law.geometry import right_loiter_centre
     from companion.law.types import PeerState
     p = _params("fast")
     law = CoordinationLaw(1, p)
     r_l, need = p.r_l_m, law._circle_clear_m
+    pad = 2.0 * r_l * math.sin(0.5 * _RADIAL_HEADING_RAD)
     reach = 3.0 * r_l + p.safety_distance_m + p.coordination.block_hysteresis_m
-    d = p.d_fcp_m + 300.0                # inbound on the radial at polar angle 0, 300 m before its FCP
-    for mode, clear in ((Mode.FINAL_APPROACH, True), (Mode.CRUISE, False)):
-        j = PeerState(2, d, 0.0, math.pi, mode, d, 0.0, 0.1 if mode is Mode.FINAL_APPROACH else math.nan, 30.0)
-        # its right turns' centres run from (d, R_l) to (d_fcp, R_l); a circle centred D below them
-        for dd, ok in ((need + 1.0, clear), (need - 1.0, False)):
-            cl = (d - 150.0, r_l - dd)
-            assert math.hypot(cl[0] - d, cl[1]) < reach
-            assert law._other_circle_clear(cl, cl[0], cl[1] - r_l, (j,)) is ok, (mode, dd)
+    d = p.d_fcp_m + 300.0                # inbound (west) on the radial at polar angle 0, 300 m before its FCP
+
+    def clear(mode, th, cl):
+        j = PeerState(2, d, 0.0, th, mode, d, 0.0, 0.1 if mode is Mode.FINAL_APPROACH else math.nan, 30.0)
+        return law._other_circle_clear(cl, cl[0], cl[1] - r_l, (j,))
+
+    # its right turns' centres run from (d, R_l) to (d_fcp, R_l): a circle centred below them (on its left)
+    for mode, extra in ((Mode.FINAL_APPROACH, 0.0), (Mode.CRUISE, pad)):
+        assert clear(mode, math.pi, (d - 150.0, r_l - need - extra - 1.0))
+        assert not clear(mode, math.pi, (d - 150.0, r_l - need - extra + 1.0)), mode
+        assert math.hypot(150.0, r_l - need - extra - 1.0) < reach
+    # on its right, a cruising peer's loops reach: 2 R_l + s from those centres is 3 R_l + s from its path
+    assert clear(Mode.CRUISE, math.pi, (d - 150.0, r_l + need + pad + 1.0))
+    assert not clear(Mode.CRUISE, math.pi, (d - 150.0, r_l + need + pad - 1.0))
+    # a cruising peer off its radial line gets 3 R_l + s all round (and 2 R_l + s from both circles through it)
+    off = math.pi + 2.0 * _RADIAL_HEADING_RAD
+    assert not clear(Mode.CRUISE, off, (d - 150.0, r_l - need - pad - 1.0))
+    assert clear(Mode.CRUISE, off, (d - 150.0, -reach - 1.0))
     # in its final turn: the turn's own centre counts, and nothing else
     cf = right_loiter_centre(p.d_fcp_m, 0.0, math.pi, r_l)
     a = math.atan2(-cf[1], -cf[0]) + 0.5 * p.psi_rad       # half-way round the final arc, clockwise
@@ -190,4 +204,4 @@ def test_a_new_circle_keeps_2_r_l_plus_s_from_a_committed_peers_remaining_turns_
     u = math.hypot(*cf)
     for dd, ok in ((need + 1.0, True), (need - 1.0, False)):
         cl = (cf[0] * (1.0 + dd / u), cf[1] * (1.0 + dd / u))      # straight out from the turn's centre
-        assert law._other_circle_clear(cl, cl[0], cl[1] - r_l, (j,)) is ok, dd
+        assert law._other_circle_clear(cl, cl[0], cl[1], (j,)) is ok, dd

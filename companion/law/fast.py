@@ -44,7 +44,7 @@ from typing import Sequence
 from .geometry import (TWO_PI, arc_discs, leave_point, left_leave_point, left_loiter_centre,
                        right_loiter_centre, wrap_2pi, wrap_pi)
 from .fast_arrival import ArrivalRules, arc_speed_mps
-from .fast_rules import _ARC_PARTS, FastPredictions
+from .fast_rules import _ARC_PARTS, _RADIAL_HEADING_RAD, FastPredictions
 from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
 from .state import NAN, Memory, visible
 from .params import LawParams
@@ -90,6 +90,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         # two right loiter circles begun this far apart on one line are disjoint by s (rule 4)
         self._follow_gap_m = 2.0 * params.r_l_m + 2.0 * s + k.block_hysteresis_m
         self._circle_clear_m = 2.0 * params.r_l_m + s + k.block_hysteresis_m
+        self._radial_pad_m = 2.0 * params.r_l_m * math.sin(0.5 * _RADIAL_HEADING_RAD)   # rule 2, a peer inbound
         r_o = params.circle.radius_m
         self._ahead_rad = self._guard_m / r_o
         # prediction margin behind the arrival point: a quarter of the final arc, plus the safety distance

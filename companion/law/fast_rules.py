@@ -7,18 +7,16 @@ import math
 from typing import Iterator
 
 from .state import circle_angle, visible
-from .geometry import TWO_PI, arc_discs, corridor_segment, dist_point_segment, in_arc_behind, wrap_2pi
+from .geometry import TWO_PI, arc_discs, corridor_segment, dist_point_segment, in_arc_behind, wrap_2pi, wrap_pi
 from .types import Mode, PeerState
 
-#: speeds tried by the slot prediction, from the fastest down
-_SPEED_STEPS = 16
-#: rule 8: the largest heading offset from inbound a cruise may steer (rad), tried in this many steps
-#: either way (in a scratch script, 0.3 rad gave 120 of the campaign's first 1,000 swarms beyond 1.6x,
-#: 0.6 114, 0.9 109, 1.2 106, 1.4 102, against 126 without; this code at 1.4, 103)
-_STEER_MAX_RAD = 1.4
-_STEER_STEPS = 4
-#: rule 5 dates a final arc by this many pieces, each in the disc on its chord
-_ARC_PARTS = 4
+#: speeds tried by the slot prediction, from the fastest down; rule 8: the largest heading offset from
+#: inbound a cruise may steer (rad), tried in this many steps either way (README, rule 8: the sizing)
+_SPEED_STEPS, _STEER_MAX_RAD, _STEER_STEPS = 16, 1.4, 4
+#: rule 5 dates a final arc by this many pieces, each in the disc on its chord; rule 2 reads a cruising
+#: peer as flying its radial line when its course is this near inbound (rad): its loops' centres then
+#: lie within 2 R_l sin(half of it) of its radial's (the pad, ``_radial_pad_m``)
+_ARC_PARTS, _RADIAL_HEADING_RAD = 4, 0.05
 _STEER_OFFSETS = tuple(d for k in range(1, _STEER_STEPS + 1) for d in (k * _STEER_MAX_RAD / _STEER_STEPS,
                                                                         -k * _STEER_MAX_RAD / _STEER_STEPS))
 
@@ -31,9 +29,10 @@ class FastPredictions:
     def _other_circle_clear(self, cl: tuple[float, float], x: float, y: float, peers) -> bool:
         """Rule 2's tests of a loiter circle about ``cl`` through our pose (rules 0, 2, 7): centre at least
         ``R_o + R_l + s`` out; ``2 R_l + s`` (centre to centre, and the hysteresis) from both loiter circles
-        through every visible peer's pose; ``3 R_l + s`` from the path of every peer cruising in (its
-        loops' reach). A peer committed to its final approach never loops or turns left: ``2 R_l + s``
-        from the centres of the right turns along the rest of its path (to its FCP, then its final turn)."""
+        through every visible peer's pose and ``3 R_l + s`` from the path of every peer cruising in; but
+        from a peer inbound on its radial (committed, or cruising with its course within
+        :data:`_RADIAL_HEADING_RAD` of inbound) ``2 R_l + s`` from the centres of the right turns along
+        the rest of its path and, cruising, ``R_l + s`` from that path (its loops are right loops)."""
         p = self.p
         if math.hypot(*cl) < self._clear_centre_m + p.coordination.dp_tolerance_m:
             return False
@@ -44,23 +43,23 @@ class FastPredictions:
             if not (math.isfinite(j.x_m) and math.isfinite(j.y_m) and math.isfinite(j.theta_rad)):
                 return False
             sj, cj = r_l * math.sin(j.theta_rad), r_l * math.cos(j.theta_rad)
-            if j.mode is Mode.FINAL_APPROACH:
-                d = math.hypot(j.x_m, j.y_m)
-                if d > p.d_fcp_m:     # inbound on its radial: the centres from here to its FCP's
-                    k, nx, ny = p.d_fcp_m / d, -r_l * j.y_m / d, r_l * j.x_m / d
-                    seg = (j.x_m + nx, j.y_m + ny, j.x_m * k + nx, j.y_m * k + ny)
-                else:                 # in its final turn: that turn's centre
-                    seg = (j.x_m + sj, j.y_m - cj) * 2
-                if dist_point_segment(cl[0], cl[1], *seg) < clear_m:
+            fa, d = j.mode is Mode.FINAL_APPROACH, math.hypot(j.x_m, j.y_m)
+            if d > p.d_fcp_m and (fa or j.mode is Mode.CRUISE and abs(wrap_pi(
+                    j.theta_rad - math.atan2(-j.y_m, -j.x_m))) <= _RADIAL_HEADING_RAD):
+                k, nx, ny = p.d_fcp_m / d, -r_l * j.y_m / d, r_l * j.x_m / d    # R_l to the right of inbound
+                pad = 0.0 if fa else self._radial_pad_m
+                if dist_point_segment(cl[0], cl[1], j.x_m + nx, j.y_m + ny, j.x_m * k + nx, j.y_m * k + ny) < clear_m + pad \
+                        or not fa and dist_point_segment(cl[0], cl[1], j.x_m, j.y_m, j.x_m * k, j.y_m * k) < clear_m - r_l + pad:
                     return False
-                continue
-            for cx, cy in ((j.x_m + sj, j.y_m - cj), (j.x_m - sj, j.y_m + cj)):
-                if math.hypot(cx - cl[0], cy - cl[1]) < clear_m:
+            elif fa:                  # in its final turn: that turn's centre
+                if math.hypot(j.x_m + sj - cl[0], j.y_m - cj - cl[1]) < clear_m:
                     return False
-            if j.mode is Mode.CRUISE:     # flying in: off its path by s plus its loops' reach
-                seg = corridor_segment(j.x_m, j.y_m, p.d_fcp_m)
-                if dist_point_segment(cl[0], cl[1], *seg) < 3.0 * r_l + p.safety_distance_m + self._hyst_m:
-                    return False
+            elif any(math.hypot(cx - cl[0], cy - cl[1]) < clear_m
+                     for cx, cy in ((j.x_m + sj, j.y_m - cj), (j.x_m - sj, j.y_m + cj))):
+                return False
+            elif j.mode is Mode.CRUISE and dist_point_segment(cl[0], cl[1], *corridor_segment(
+                    j.x_m, j.y_m, p.d_fcp_m)) < 3.0 * r_l + p.safety_distance_m + self._hyst_m:
+                return False          # off its path by s plus its loops' reach, either side
         return True
 
     # ------------------------------------------------------------------ rule 5: predicted passing
