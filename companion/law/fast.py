@@ -10,8 +10,9 @@ gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no
    leaves, a UAV in its initial right loiter switches to the *left* circle through its pose once that
    reaches the radial line sooner, keeps the circle's margin, stays ``2 R_l + s`` (centre to centre)
    from both circles through every visible peer's pose and ``3 R_l + s`` from the path of every peer
-   cruising in (``2 R_l + s`` from the centres of a committed peer's final turn); its anchor is then that circle's Leave Point. A UAV that started facing the centre
-   just past its Leave Point leaves from where it is then, as from a Leave Point.
+   cruising in (from a peer inbound on its radial, ``2 R_l + s`` from the centres of its right turns,
+   and ``R_l + s`` from its path while it cruises); its anchor is then that circle's Leave Point. A
+   UAV that started facing the centre just past its Leave Point leaves from where it is then.
 3. **Speed for a free slot.** In cruise the fastest speed in ``[v_min, v_max]`` at which the
    clearance rule, predicted at the Decision Point from the peers' slots (moving at ``omega_c``),
    will be free, with the guard free ahead at arrival; in a clearance loop at the DP, the fastest
