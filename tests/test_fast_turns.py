@@ -11,8 +11,8 @@ from sitl.kinematic import simulate
 from tests.test_fast_strategy import _looping, _params
 
 
-def _flown(strategy, start):
-    p = _params(strategy)
+def _flown(strategy, start, **coordination):
+    p = _params(strategy, **coordination)
     res = simulate(make_scenario("turns", p, [start], dt_s=0.1, t_max_s=2000.0, settle_s=0.0),
                    record=True, sample_s=0.1)
     assert res.violation_steps == 0 and res.bound_violations == 0
@@ -29,9 +29,10 @@ def test_a_left_circle_too_near_the_circle_at_the_start_is_taken_once_the_right_
     """1,200 m from the centre (R_o 1,000 m, R_l 125 m), the centre 0.9 rad to the left: the left circle
     through the start pose cuts the objective circle's margin, so rule 2 refuses it at one second and
     the paper's law loiters right 5.4 rad to its Leave Point. Asked again every tick, the left circle
-    through the pose is clear once the right turn has carried the UAV out, and it leaves far sooner."""
+    through the pose is clear once the right turn has carried the UAV out, and it leaves far sooner.
+    Rule 11 off: it would leave at one second by the direct join (tests/test_fast_rule11.py)."""
     start = UavStart(1, 1200.0, 0.0, math.pi - 0.9)
-    p, fast = _flown("fast", start)
+    p, fast = _flown("fast", start, fast_direct_join=False)
     _, paper = _flown("paper", start)
     need = p.circle.radius_m + p.r_l_m + p.safety_distance_m + p.coordination.dp_tolerance_m
     # at one second the left circle is too near (the paper's margin): rule 2's first answer is no

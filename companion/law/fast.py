@@ -1,5 +1,5 @@
 """The ``fast`` coordination strategy (issue 12): the paper's law, with its geometry and its safety
-gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no clock).
+gates kept, made faster by eleven rules. Pure like :mod:`companion.law` (no I/O, no clock).
 
 ``CoordinationLaw(uav_id, params)`` returns a :class:`FastLaw` when ``coordination.strategy`` is
 ``fast``. The rules (README "The `fast` strategy" gives each and why it is safe):
@@ -35,6 +35,9 @@ gates kept, made faster by ten rules. Pure like :mod:`companion.law` (no I/O, no
 10. **In ahead of a peer too far back to reach us.** At the Decision Point, a peer on the circle in
    the clearance arc farther from the arrival point than it flies at ``v_max`` while we fly the rest
    at our slowest (``final_speeds``: ``v_arc`` within a tolerance), plus ``s + h``, does not refuse us.
+11. **The direct join.** From a loiter, straight on the shortest line and the final right turn where its
+   circle touches the objective circle, once no visible peer off the circle can reach that way in
+   (:mod:`companion.law.fast_direct`; ``coordination.fast_direct_join: false`` turns it off).
 """
 from __future__ import annotations
 
@@ -46,6 +49,7 @@ from .geometry import (TWO_PI, arc_discs, leave_point, left_leave_point, left_lo
                        right_loiter_centre, wrap_2pi, wrap_pi)
 from .fast_arrival import ArrivalRules, arc_speed_mps
 from .fast_rules import _ARC_PARTS, _RADIAL_HEADING_RAD, FastPredictions
+from .fast_direct import DirectJoin
 from .fsm import _LEAVE_WINDOW_RAD, CoordinationLaw
 from .state import NAN, Memory, visible
 from .params import LawParams
@@ -75,9 +79,18 @@ class FastMemory(Memory):
     following: tuple[int, ...] = ()
     exit_turn: bool = False        # turning out of a corridor loop on the other circle (rule 7)
     t_turned_out: float = -math.inf  # when rule 7 last reached its Leave Point (no chatter: _TURN_OUT_EVERY_LOOPS)
+    tangent: bool = False          # on rule 11's line: its course, start, DP and FCP along it, turn centre, arrival
+    tan_th: float = NAN
+    tan_x0: float = NAN
+    tan_y0: float = NAN
+    tan_sdp: float = NAN
+    tan_sf: float = NAN
+    tan_cx: float = NAN
+    tan_cy: float = NAN
+    tan_alpha: float = NAN
 
 
-class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
+class FastLaw(DirectJoin, ArrivalRules, FastPredictions, CoordinationLaw):
     """The ``fast`` strategy. Same interface, same memory snapshot/restore as the paper's law."""
 
     def __init__(self, uav_id: int, params: LawParams):
@@ -111,6 +124,7 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
         # outside the Decision Point, inside which the peers committed to their final approach fly
         self._r_steer_end_m = self._d_dp_m + k.dp_tolerance_m + 2.0 * params.r_l_m + s + k.block_hysteresis_m
         self._init_arrival(params)             # rules 9 and 10
+        self._init_direct(params)             # rule 11
 
     # ------------------------------------------------------------------ main entry
 
@@ -151,6 +165,8 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
                     m.anchor_x, m.anchor_y = x, y
                     self._decide(x, y, t_s, self._peers, "facing the centre at the start: leaving")
                     return self._command(x, y, th, t_s, True)
+            if t_s - m.t_start >= _TURN_DECISION_S and self._direct_leave(x, y, th, t_s):
+                return self._command(x, y, th, t_s, True)
             if not m.turn_chosen and t_s - m.t_start >= _TURN_DECISION_S:
                 transitioned = self._choose_turn(x, y, th, peers) or transitioned
             if m.ccw:   # turning left, e falls
@@ -169,6 +185,8 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
             return self._out(self._v_arc, self._loiter_dir(x, y, th, self._own_v), transitioned)
 
         if mode is Mode.COLLISION_AVOIDANCE:
+            if self._direct_leave(x, y, th, t_s):
+                return self._command(x, y, th, t_s, True)
             if m.exit_turn:       # rule 7: on the other circle out of the loop, to its Leave Point
                 e = wrap_pi(math.atan2(-y, -x) - th)
                 tol = self.p.coordination.leave_tolerance_rad
@@ -189,6 +207,8 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
                 return self._command(x, y, th, t_s, True)
             return self._command(x, y, th, t_s, transitioned)
 
+        if m.tangent:                  # rule 11: on the direct line, CRUISE then FINAL_APPROACH to its FCP
+            return self._command(x, y, th, t_s, self._direct_step(x, y, th, t_s) or transitioned)
         if mode is Mode.CRUISE:
             m.anchor_x, m.anchor_y = x, y
             before = m.mode
@@ -383,6 +403,9 @@ class FastLaw(ArrivalRules, FastPredictions, CoordinationLaw):
             return self._out(self._v_arc, self._loiter_dir(x, y, th, v), transitioned)
         if mode is Mode.COLLISION_AVOIDANCE:
             return self._out(self._loop_speed(), self._loiter_dir(x, y, th, v), transitioned)
+        if m.tangent:
+            v_cmd = self._direct_speed(x, y) if mode is Mode.CRUISE else self._v_arc
+            return self._out(v_cmd, self._direct_w(x, y, th), transitioned, t_s if mode is Mode.FINAL_APPROACH else NAN)
         if mode is Mode.CRUISE:
             v_cmd, delta = self._cruise_plan(x, y)
             if delta != 0.0:

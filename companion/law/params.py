@@ -111,6 +111,12 @@ def _spacing(path: str, value: Any) -> str:
     return value
 
 
+def _switch(path: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(path, f"must be true or false, got {value!r}", "write true or false")
+    return value
+
+
 # ----------------------------------------------------------------------------- parameters
 
 
@@ -221,6 +227,9 @@ class Coordination:
     #: at 17.3-20.0 m/s for 18 (mean 18.2-18.5), the JSBSim stand-in within 0.4 m/s. An autopilot that
     #: does not fly the commanded speed (PX4 OFFBOARD) is dated over v_min..v_max, whatever this says
     fast_speed_tolerance_mps: float = 1.0
+    #: ``fast`` only: rule 11, the direct join (companion/law/fast_direct.py): from a loiter, straight and
+    #: the final right turn on whatever line is shortest, once no peer off the circle can reach that way in
+    fast_direct_join: bool = True
     #: on the circle: ``slots`` (each UAV keeps the slot it arrived in, the paper's) or ``even`` (once
     #: every peer in view is on the circle, each UAV steers to the middle of its neighbours ahead and
     #: behind, so the swarm spreads evenly; README "Even spacing")
@@ -231,6 +240,7 @@ class Coordination:
         conv: dict[str, Any] = {f.name: _positive for f in fields(cls)}
         conv["strategy"] = _strategy
         conv["spacing"] = _spacing
+        conv["fast_direct_join"] = _switch
         for name in ("leave_tolerance_rad", "dp_tolerance_m", "fcp_tolerance_m", "loop_tolerance_rad",
                      "doc_tie_m", "block_hysteresis_m", "design_wind_mps", "fast_speed_tolerance_mps"):
             conv[name] = _non_negative
