@@ -56,3 +56,12 @@ def test_that_the_nominal_turn_fraction_is_a_fraction_and_sets_r_l():
     assert LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE).r_l_m == pytest.approx(125.0)   # default 0.8
     assert _err(coordination={"nominal_turn_fraction": 1.2}).startswith("coordination.nominal_turn_fraction:")
     assert _err(coordination={"nominal_turn_fraction": 0}).startswith("coordination.nominal_turn_fraction:")
+
+
+def test_that_the_direct_join_switch_takes_true_or_false_only():
+    for bad in ("yes", 1, 0.0, None):
+        msg = _err(coordination={"strategy": "fast", "fast_direct_join": bad})
+        assert msg.startswith("coordination.fast_direct_join: must be true or false"), msg
+    on = LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE, {"strategy": "fast"})
+    off = LawParams.from_dicts(PAPER_AIRFRAME, PAPER_CIRCLE, {"strategy": "fast", "fast_direct_join": False})
+    assert on.coordination.fast_direct_join is True and off.coordination.fast_direct_join is False
