@@ -158,3 +158,24 @@ def test_a_refusal_at_the_direct_decision_point_loops_on_the_decision_points_fam
     if not c1.reason.startswith("direct"):
         assert math.hypot(x1, y1) == pytest.approx(math.hypot(m.anchor_x, m.anchor_y), abs=3.0), (t1, c1.reason)
     assert min(math.hypot(x, y) for _, x, y, _, _ in rest) >= r_o + p.safety_distance_m + p.coordination.block_hysteresis_m - 0.5
+
+
+def test_the_bundled_direct_join_scenario_flies_through_the_real_cli(tmp_path):
+    """``orbit simulate configs/scenarios/fast_direct3.yaml``: UAV 1 joins directly and is on first;
+    the three are on the circle, never below ``s``."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    scenario = Path(__file__).resolve().parents[1] / "configs" / "scenarios" / "fast_direct3.yaml"
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "simulate", str(scenario), "--no-plots", "--quiet",
+                        "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    run = json.loads((out / "summary.json").read_text())["run"]
+    assert run["converged"] and run["ok"] and run["samples_below_safety_distance"] == 0
+    log = (out / "decisions.log").read_text().splitlines()
+    mine = [line for line in log if " uav   1 " in line]
+    assert any("direct join" in line for line in mine) and any("direct decision point: clearance free" in line for line in mine)
+    firsts = [line for line in log if "ON_CIRCLE" in line]
+    assert " uav   1 " in firsts[0], firsts
