@@ -19,7 +19,7 @@ import math
 from .geometry import (TWO_PI, in_arc_behind, leave_point, left_leave_point, left_loiter_centre, right_loiter_centre,
                        wrap_2pi, wrap_pi)
 from .params import LawParams
-from .state import NAN, circle_angle, visible
+from .state import NAN, circle_angle
 from .types import Mode
 
 #: the direct join is taken only when it saves this much path (m) over the way in by the radial corridor
@@ -252,8 +252,7 @@ class DirectJoin:
                                   f"direct join: {', '.join(map(str, others))} within reach: loop to the Leave Point")
                 return True
             return False
-        seen = visible(x, y, self._heard, self.p.detection_range_m, self.uav_id)
-        occupied = others or self.occupying(m.tan_alpha, seen)
+        occupied = others or self.occupying(m.tan_alpha, self._peers)     # (the peers in view, this tick)
         if occupied:
             self._direct_loop(x, y, "clearance", tuple(occupied),
                               f"direct decision point: clearance blocked by {', '.join(map(str, occupied))}")
