@@ -30,7 +30,7 @@ from .autopilot.setpoints import Periodic
 from .law import CoordinationLaw
 from .law.fast_arrival import arc_speed_mps, final_speeds
 from .logs import CompanionLogs
-from .law.params import ConfigError
+from .law.params import ConfigError, loop_resonance
 from .peers import PeerBus, PeerBusError, make_transport
 from .tick import TickMixin
 from .law.types import Command
@@ -208,6 +208,13 @@ class Companion(TickMixin):
             self.phase = Phase.STANDBY
             self.say("ready" if self.ap.kind == "ardupilot" else f"ready ({x.firmware})")
             self.speed_flown = x.speed_commandable
+            k = None if x.speed_commandable else loop_resonance(self.cfg.params)
+            if k is not None:
+                self.logs.decision(self.t_ap, "warning", None, f"R_o / R_l = {k}: this autopilot flies its trim, so a "
+                                   f"loop at the Decision Point lasts 1/{k} of the circle's period and a UAV refused "
+                                   "there can meet the same traffic at every return; set the circle's radius at "
+                                   "least 5 % away from a whole multiple of R_l")
+                self.say(f"warning: R_o = {k} R_l at a fixed speed: loops in step with the traffic", SEVERITY_WARNING)
             if not x.speed_commandable and self.cfg.params.coordination.strategy == "fast":
                 # PX4 fixed-wing OFFBOARD flies its trim airspeed: fast's speed rules are logged, not flown
                 p = self.law_params()

@@ -56,9 +56,14 @@ class SimResult:
 def simulate(scenario: Scenario, sample_s: float | None = None,
              progress: Callable[[float, int], None] | None = None,
              dt_s: float | None = None, t_max_s: float | None = None,
-             record: bool = True, observe: Callable[[float, list], None] | None = None) -> SimResult:
+             record: bool = True, observe: Callable[[float, list], None] | None = None,
+             fixed_speed_mps: float | None = None) -> SimResult:
     """Fly the scenario; ``progress(t_s, n_on_circle)`` is called about once per simulated 10 s, and
     ``observe(t_s, laws)`` every step once every law has decided (tools/loops.py reads their memory).
+
+    ``fixed_speed_mps``: every UAV flies this speed whatever its law asks (a turn rate within the
+    bounds is still flown), as PX4's fixed-wing OFFBOARD flies its trim airspeed (sitl/px4/README.md),
+    and its peer message carries the speed flown. A command outside the bounds still counts.
 
     ``record=False`` keeps no trajectory rows and no separation series (a campaign needs only the
     transitions and the figures); what the laws decide is the same either way.
@@ -85,6 +90,7 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
     eps = 1e-9
     v_lo, v_hi, w_hi = a.v_min_mps, a.v_max_mps, a.omega_max_radps
     v_lo_e, v_hi_e, w_hi_e = v_lo - eps, v_hi + eps, w_hi + eps
+    fly_lo, fly_hi = (v_lo, v_hi) if fixed_speed_mps is None else (fixed_speed_mps, fixed_speed_mps)
     w_lo = -w_hi
     sample_every = max(1, int(round(sample / dt)))
     progress_every = max(1, int(round(10.0 / dt)))
@@ -167,15 +173,15 @@ def simulate(scenario: Scenario, sample_s: float | None = None,
             msg.anchor_x_m = c.anchor_x_m
             msg.anchor_y_m = c.anchor_y_m
             msg.slot_rad = c.slot_rad
-            msg.v_mps = c.v_mps
-            if not (v_lo <= v <= v_hi and w_lo <= w <= w_hi):    # (within: nothing to count or clamp)
+            if not (fly_lo <= v <= fly_hi and w_lo <= w <= w_hi):    # (within: nothing to count or clamp)
                 if not (v_lo_e <= v <= v_hi_e) or abs(w) > w_hi_e:
                     out_of_bounds += 1
                 # min(max(v, lo), hi) written out (same values, NaN included), a call cheaper
-                v = v_lo if v_lo > v else v
-                v = v_hi if v_hi < v else v
+                v = fly_lo if fly_lo > v else v
+                v = fly_hi if fly_hi < v else v
                 w = w_lo if w_lo > w else w
                 w = w_hi if w_hi < w else w
+            msg.v_mps = v
             if w > 1e-9 or w < -1e-9:       # abs(w) > 1e-9
                 th2 = th + w * dt
                 xs2[i] = x + v / w * (sin(th2) - sin(th))

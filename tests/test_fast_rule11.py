@@ -127,7 +127,7 @@ def test_a_refusal_at_the_direct_decision_point_loops_on_the_decision_points_fam
     def traffic(t):
         m = law.m
         if not held:
-            if not m.tangent or m.mode is not Mode.CRUISE:
+            if not m.on_line or m.mode is not Mode.CRUISE:
                 return []
             along = (law._xy[0] - m.tan_x0) * math.cos(m.tan_th) + (law._xy[1] - m.tan_y0) * math.sin(m.tan_th)
             if along < m.tan_sdp - 60.0:

@@ -253,24 +253,31 @@ def aircraft(tmp_path_factory):
         a.stop()
 
 
+#: flights of one PX4 test before its PX4 SITL fault fails it (ci55 saw it twice running)
+_PX4_FAULT_TRIES = 3
+
+
 def _px4_fault_retry(test):
-    """Fly the test again, once, on a fresh PX4 when it failed after PX4 itself stopped flying: its
+    """Fly the test again on a fresh PX4 when it failed after PX4 itself stopped flying: its
     own attitude setpoint went NaN (PX4 1.15.4 SITL under load: TECS' pitch integrator turns NaN at
     an OFFBOARD entry and stays NaN in every mode; the harness's GCS link sees it, ``Truth.fault``).
-    Any other failure, or a second one, fails the test."""
+    Any other failure fails the test, and so does the fault in each of ``_PX4_FAULT_TRIES`` flights,
+    with the fault named. (PX4's fix, PX4-Autopilot PR 27749, came after 1.15.4.)"""
     import functools
 
     @functools.wraps(test)
     def run(aircraft, *args, **kwargs):
-        try:
-            return test(aircraft, *args, **kwargs)
-        except Exception:
-            fault = aircraft.fault()
-            if fault is None:
-                raise
-            print(f"PX4 SITL fault, flying {test.__name__} again on a fresh PX4: {fault}")
-            aircraft.restart()
-            return test(aircraft, *args, **kwargs)
+        for attempt in range(1, _PX4_FAULT_TRIES + 1):
+            try:
+                return test(aircraft, *args, **kwargs)
+            except Exception:
+                fault = aircraft.fault()
+                if fault is None:
+                    raise
+                if attempt == _PX4_FAULT_TRIES:
+                    pytest.fail(f"PX4 SITL fault in each of {attempt} flights of {test.__name__}: {fault}")
+                print(f"PX4 SITL fault, flying {test.__name__} again on a fresh PX4: {fault}")
+                aircraft.restart()
     return run
 
 
@@ -524,21 +531,25 @@ def test_autopilot_type_is_validated_in_one_line(tmp_path):
 
 def _px4_swarm(out: Path, *extra: str) -> dict:
     """``orbit demo --autopilot px4`` on the bundled 3-UAV PX4 scenario (plus the loiters' radius
-    errors), flown again once on fresh PX4s after a PX4 SITL fault (see _px4_fault_retry); checked
+    errors), flown again on fresh PX4s after a PX4 SITL fault (see _px4_fault_retry); checked
     converged with no sample below the safety distance."""
     from sitl.px4.demo import main
     # 3 PX4 at 2x: 6 real-time PX4s on 2 cores leaves room for the companions on a loaded machine
     argv = ["--out", str(out), "--speedup", "2", "--settle-s", "20", "--t-max-s", "700", "--no-plots", "--quiet", *extra]
-    rc = main(argv)
-    s = json.loads((out / "summary.json").read_text())["run"]
-    if "attitude setpoint went NaN" in (s.get("simulator_error") or ""):     # see _px4_fault_retry: once
-        print("PX4 SITL fault, flying the swarm again on fresh PX4s:", s["simulator_error"])
-        import shutil
-        shutil.rmtree(out)
+    import shutil
+    for attempt in range(1, _PX4_FAULT_TRIES + 1):     # see _px4_fault_retry
         rc = main(argv)
         s = json.loads((out / "summary.json").read_text())["run"]
+        fault = s.get("simulator_error") or ""
+        if "attitude setpoint went NaN" not in fault:
+            break
+        if attempt == _PX4_FAULT_TRIES:
+            pytest.fail(f"PX4 SITL fault in each of {attempt} flights of the swarm: {fault}")
+        print("PX4 SITL fault, flying the swarm again on fresh PX4s:", fault)
+        shutil.rmtree(out)
     print("3-UAV PX4 swarm:", {k: s.get(k) for k in ("strategy", "t_all_on_circle_s", "min_separation_m",
                                                       "radius_error_rms_m", "radius_error_max_m", "loiter_radius_error_max_m")})
+    assert "samples_below_safety_distance" in s, f"no flight recorded: {s.get('simulator_error')}"
     assert s["samples_below_safety_distance"] == 0 and s["min_separation_m"] >= s["safety_distance_m"]
     assert s["converged"], s
     assert rc == 0

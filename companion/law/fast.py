@@ -79,7 +79,7 @@ class FastMemory(Memory):
     following: tuple[int, ...] = ()
     exit_turn: bool = False        # turning out of a corridor loop on the other circle (rule 7)
     t_turned_out: float = -math.inf  # when rule 7 last reached its Leave Point (no chatter: _TURN_OUT_EVERY_LOOPS)
-    tangent: bool = False          # on rule 11's line: its course, start, DP and FCP along it, turn centre, arrival
+    on_line: bool = False          # on rule 11's line: its course, start, DP and FCP along it, turn centre, arrival, turn
     tan_th: float = NAN
     tan_x0: float = NAN
     tan_y0: float = NAN
@@ -88,6 +88,7 @@ class FastMemory(Memory):
     tan_cx: float = NAN
     tan_cy: float = NAN
     tan_alpha: float = NAN
+    tan_psi: float = NAN
 
 
 class FastLaw(DirectJoin, ArrivalRules, FastPredictions, CoordinationLaw):
@@ -207,7 +208,7 @@ class FastLaw(DirectJoin, ArrivalRules, FastPredictions, CoordinationLaw):
                 return self._command(x, y, th, t_s, True)
             return self._command(x, y, th, t_s, transitioned)
 
-        if m.tangent:                  # rule 11: on the direct line, CRUISE then FINAL_APPROACH to its FCP
+        if m.on_line:                  # rule 11: on the direct line, CRUISE then FINAL_APPROACH to its FCP
             return self._command(x, y, th, t_s, self._direct_step(x, y, th, t_s) or transitioned)
         if mode is Mode.CRUISE:
             m.anchor_x, m.anchor_y = x, y
@@ -403,7 +404,7 @@ class FastLaw(DirectJoin, ArrivalRules, FastPredictions, CoordinationLaw):
             return self._out(self._v_arc, self._loiter_dir(x, y, th, v), transitioned)
         if mode is Mode.COLLISION_AVOIDANCE:
             return self._out(self._loop_speed(), self._loiter_dir(x, y, th, v), transitioned)
-        if m.tangent:
+        if m.on_line:
             v_cmd = self._direct_speed(x, y) if mode is Mode.CRUISE else self._v_arc
             return self._out(v_cmd, self._direct_w(x, y, th), transitioned, t_s if mode is Mode.FINAL_APPROACH else NAN)
         if mode is Mode.CRUISE:

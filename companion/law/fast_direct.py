@@ -178,7 +178,7 @@ class DirectJoin:
         s_dp, s_f, psi, cx, cy = now[1]
         m.tan_th, m.tan_x0, m.tan_y0 = th, x, y
         m.tan_sdp, m.tan_sf, m.tan_cx, m.tan_cy = s_dp, s_f, cx, cy
-        m.tan_alpha = math.atan2(cy, cx)
+        m.tan_alpha, m.tan_psi = math.atan2(cy, cx), psi
         if s_dp - m.lead_m <= self.p.coordination.dp_tolerance_m:
             # the Decision Point at or behind us (our circle is of its family, or nearer): decide here, on
             # the circle flown; refused, we go on round it
@@ -194,7 +194,7 @@ class DirectJoin:
 
     def _direct_begin(self, x: float, y: float) -> None:
         m = self.m
-        m.tangent = True
+        m.on_line = True
         m.exit_turn = False
         m.turn_chosen = True
         m.ccw = False
@@ -219,7 +219,7 @@ class DirectJoin:
         """Off the line onto the right circle through the pose (its centre ``R_o + R_l + s + h`` out or
         farther: before the Decision Point), round it to its Leave Point and decide there (rule 7's way)."""
         m, r_l = self.m, self.p.r_l_m
-        m.tangent = False
+        m.on_line = False
         m.mode = Mode.COLLISION_AVOIDANCE
         m.ca_cause = cause
         m.blockers = blockers
@@ -236,14 +236,13 @@ class DirectJoin:
         m.anchor_x, m.anchor_y = x, y
         if m.mode is Mode.FINAL_APPROACH:
             if m.tan_sf - along - 0.5 * m.lead_m <= self.p.coordination.fcp_tolerance_m:
-                m.tangent = False
+                m.on_line = False
                 m.fa_turning = True
                 m.loiter_cx, m.loiter_cy = m.tan_cx, m.tan_cy
                 m.reason = "final cruise point reached: final turn"
                 return True
             return False
-        r_l = self.p.r_l_m
-        psi = wrap_2pi(math.atan2(math.cos(m.tan_th), -math.sin(m.tan_th)) - math.atan2(-m.tan_cy, -m.tan_cx))
+        r_l, psi = self.p.r_l_m, m.tan_psi
         others = [j.uav_id for j in self._peers if j.mode is not Mode.ON_CIRCLE and not self._out_of_reach(
             j, x, y, m.tan_th, max(0.0, m.tan_sf - along), psi, m.tan_cx, m.tan_cy)]
         if m.tan_sdp - along - m.lead_m > self.p.coordination.dp_tolerance_m:

@@ -348,3 +348,15 @@ class LawParams:
             "safety_distance_m": self.safety_distance_m,
             "loiter_period_s": 2 * math.pi * self.r_l_m / self.airframe.v_c_mps,
         }
+
+
+def loop_resonance(params: LawParams, tolerance: float = 0.05) -> int | None:
+    """``k`` when ``R_o / R_l`` is within ``tolerance`` (relative) of a whole number ``k``, else None. At a
+    fixed speed (an autopilot that flies its trim whatever the law asks: PX4's fixed-wing OFFBOARD) a
+    loop of ``R_l`` then lasts ``1/k`` of the circle's period, so a UAV refused at its Decision Point
+    meets the traffic on the circle at the same ``k`` points of it loop after loop, and can be refused
+    at each of them for ever: ``R_o = 2 R_l`` with 3 UAVs, 136 of 1,000 perturbed starts in ``paper``
+    and 21 in ``fast`` (none with the speeds flown); none at 1.9 and 2.1 ``R_l`` (tests/test_px4_scenario.py)."""
+    ratio = params.circle.radius_m / params.r_l_m
+    k = round(ratio)
+    return k if k >= 1 and abs(ratio - k) <= tolerance * k else None
