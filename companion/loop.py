@@ -208,12 +208,13 @@ class Companion(TickMixin):
             self.phase = Phase.STANDBY
             self.say("ready" if self.ap.kind == "ardupilot" else f"ready ({x.firmware})")
             self.speed_flown = x.speed_commandable
-            k = None if x.speed_commandable else loop_resonance(self.cfg.params)
+            fixed = not x.speed_commandable or self.cfg.params.coordination.strategy == "paper"
+            k = loop_resonance(self.cfg.params) if fixed else None
             if k is not None:
-                self.logs.decision(self.t_ap, "warning", None, f"R_o / R_l = {k}: this autopilot flies its trim, so a "
-                                   f"loop at the Decision Point lasts 1/{k} of the circle's period and a UAV refused "
-                                   "there can meet the same traffic at every return; set the circle's radius at "
-                                   "least 5 % away from a whole multiple of R_l")
+                self.logs.decision(self.t_ap, "warning", None, f"R_o / R_l = {k} at a fixed speed (the paper's law, or an "
+                                   f"autopilot that flies its trim): a loop at the Decision Point lasts 1/{k} of the "
+                                   "circle's period, so a UAV refused there can meet the same traffic at every return; "
+                                   "set the circle's radius at least 5 % away from 1-4 R_l")
                 self.say(f"warning: R_o = {k} R_l at a fixed speed: loops in step with the traffic", SEVERITY_WARNING)
             if not x.speed_commandable and self.cfg.params.coordination.strategy == "fast":
                 # PX4 fixed-wing OFFBOARD flies its trim airspeed: fast's speed rules are logged, not flown

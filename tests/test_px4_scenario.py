@@ -51,7 +51,8 @@ def _fly(d: dict, fixed: bool):
 def test_the_loop_resonance_check_and_the_bundled_px4_scenario_clear_of_it():
     sc = parse_scenario(yaml.safe_load(BUNDLED.read_text()))
     assert loop_resonance(sc.params) is None          # R_o = 2.5 R_l
-    for r_o, k in ((200.0, 2), (195.0, 2), (205.0, 2), (189.0, None), (211.0, None), (300.0, 3), (250.0, None)):
+    for r_o, k in ((200.0, 2), (195.0, 2), (205.0, 2), (189.0, None), (211.0, None), (300.0, 3),
+                     (250.0, None), (100.0, 1), (1000.0, None)):
         assert loop_resonance(parse_scenario(_starts(0, radius_m=r_o)).params) == k, r_o
 
 
@@ -80,9 +81,10 @@ def test_at_twice_the_loiter_radius_a_fixed_speed_loops_in_step_with_the_traffic
 
 
 def test_a_companion_whose_autopilot_flies_its_trim_warns_of_the_resonance(tmp_path):
-    """A real companion over UDP on 127.0.0.1 against the scripted ArduPlane, its circle ``2 R_l``: no
-    warning while the autopilot flies the commanded speed; told it does not (PX4 OFFBOARD), the warning
-    names the ratio and the fix, once."""
+    """A real companion over UDP on 127.0.0.1 against the scripted ArduPlane, its circle ``2 R_l``: with
+    ``fast``, no warning while the autopilot flies the commanded speed; told it does not (PX4 OFFBOARD),
+    the warning names the ratio and the fix, once. (``paper`` flies ``v_c`` everywhere: it warns on any
+    autopilot.)"""
     from dataclasses import replace
 
     from sitl.scripted_autopilot import ScriptedAutopilot
@@ -93,6 +95,7 @@ def test_a_companion_whose_autopilot_flies_its_trim_warns_of_the_resonance(tmp_p
         swarm = swarm_dict(ap.uri)
         from companion.vehicle import parse_vehicle_config
         swarm["mission"]["radius_m"] = 2.0 * parse_vehicle_config(swarm, 1).params.r_l_m
+        swarm["coordination"] = {**swarm["coordination"], "strategy": "fast"}
         run = Running(ap, tmp_path / "log", swarm)
         try:
             assert wait_until(lambda: run.comp.law is not None and run.comp.ticks >= 5, 10.0), "never engaged"
