@@ -106,3 +106,31 @@ def test_a_companion_whose_autopilot_flies_its_trim_warns_of_the_resonance(tmp_p
             run.stop()
     said = [d["reason"] for d in run.events("warning") if "R_o / R_l" in d["reason"]]
     assert len(said) == 1 and "R_o / R_l = 2" in said[0] and "5 %" in said[0], said
+
+
+def test_orbit_simulate_flies_a_fixed_speed_and_refuses_one_outside_the_airframe(tmp_path):
+    """The real CLI: ``--fixed-speed-mps`` flies the resonant case of the test above as PX4 would (it
+    loops, exit 1, and says why it may); without it ``fast`` gets in; outside ``v_min..v_max`` it is bad
+    input (exit 2, one line naming the flag, nothing flown)."""
+    import json
+    import subprocess
+    import sys
+    d = _starts(21, radius_m=200.0, strategy="fast")
+    d["sim"]["t_max_s"] = T_MAX_S
+    cfg = tmp_path / "resonant.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+
+    def orbit(*extra):
+        return subprocess.run([sys.executable, "-m", "companion.cli", "simulate", str(cfg), "--no-plots", "--quiet",
+                               *extra], capture_output=True, text=True, timeout=120)
+
+    r = orbit("--out", str(tmp_path / "fixed"), "--fixed-speed-mps", "12")
+    s = json.loads((tmp_path / "fixed" / "summary.json").read_text())["run"]
+    assert r.returncode == 1 and not s["converged"] and s["fixed_speed_mps"] == 12.0, r.stderr
+    assert "R_o / R_l = 2 at a fixed speed" in r.stderr
+    r = orbit("--out", str(tmp_path / "flown"))
+    assert r.returncode == 0 and "R_o / R_l" not in r.stderr, r.stderr
+    r = orbit("--out", str(tmp_path / "bad"), "--fixed-speed-mps", "50")
+    assert r.returncode == 2 and not (tmp_path / "bad").exists()
+    line = r.stderr.strip()
+    assert len(line.splitlines()) == 1 and "--fixed-speed-mps" in line and "10..13.5" in line, line
