@@ -114,3 +114,23 @@ def test_that_preflight_refuses_a_bad_config(tmp_path):
     r = subprocess.run([sys.executable, "-m", "companion.cli", "preflight", "--swarm", str(f)],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("sitl", [({}, None)], indirect=True)
+def test_that_a_circle_of_two_loiter_radii_warns_for_paper_and_passes_for_fast(sitl):
+    """At a fixed speed (``paper`` flies ``v_c`` everywhere) a loop at the Decision Point lasts half the
+    circle's period when ``R_o = 2 R_l``: WARN with the fix (README, "A fixed speed and a circle of whole
+    loiter radii"). ``fast`` on ArduPlane flies its speeds: PASS. The good setup above: PASS."""
+    swarm_file = sitl[0]
+    d = yaml.safe_load(swarm_file.read_text())
+    rc, out = preflight(swarm_file, "--listen-s", "0")
+    assert "PASS" in rows(out, "LOOP_RESONANCE")[0] and "2.67" in rows(out, "LOOP_RESONANCE")[0], out
+    d["mission"]["radius_m"] = 300.0                   # R_l = 18 / (0.8 x 0.15) = 150 m
+    swarm_file.write_text(yaml.safe_dump(d))
+    rc, out = preflight(swarm_file, "--listen-s", "0")
+    line = rows(out, "LOOP_RESONANCE")[0]
+    assert rc == 0 and "WARN" in line and "within 5 % of 2" in line and "375 m" in out, out
+    d["coordination"] = {**d.get("coordination", {}), "strategy": "fast"}
+    swarm_file.write_text(yaml.safe_dump(d))
+    rc, out = preflight(swarm_file, "--listen-s", "0")
+    assert "PASS" in rows(out, "LOOP_RESONANCE")[0] and "rule 3" in rows(out, "LOOP_RESONANCE")[0], out

@@ -17,7 +17,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from ..law.params import ConfigError
+from ..law.params import ConfigError, loop_resonance
 from .envelope import envelope
 from .preflight_common import FAIL, PASS, WARN, fallback_loiter_item, limit_items  # noqa: F401 - the verdicts
 from .preflight_px4 import PX4_PARAMS, check_px4, px4_param_value
@@ -168,7 +168,7 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
             "fix the config's id")
     if r.px4:
         items.extend(check_px4(cfg, r, Item))
-        common_items(cfg, r, wind_mps, r.params.get("FW_R_LIM"), add)
+        common_items(cfg, r, wind_mps, r.params.get("FW_R_LIM"), add, speed_flown=False)
         return items
     if hb.type != mavlink.MAV_TYPE_FIXED_WING or hb.autopilot != mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
         add("AUTOPILOT_TYPE", FAIL, f"MAV_TYPE {hb.type}, autopilot {hb.autopilot}: not an ArduPilot fixed wing",
@@ -228,13 +228,15 @@ def check_vehicle(cfg, r: Readout, wind_mps: float = 0.0) -> list[Item]:
             f"mission altitude {alt:g} m, FENCE_ALT_MAX {p['FENCE_ALT_MAX']:g} m"
             + (" (below 30 m: check terrain)" if alt < 30.0 else ""),
             "" if ok else "keep the mission altitude at least 10 m under FENCE_ALT_MAX")
-    common_items(cfg, r, wind_mps, p.get("ROLL_LIMIT_DEG"), add)
+    common_items(cfg, r, wind_mps, p.get("ROLL_LIMIT_DEG"), add, speed_flown=True)
     return items
 
 
-def common_items(cfg, r: Readout, wind_mps: float, roll_limit_deg: float | None, add) -> None:
-    """The items every autopilot shares: GPS, battery, clock, signing, and the wind envelope for its
-    roll limit (ROLL_LIMIT_DEG / FW_R_LIM)."""
+def common_items(cfg, r: Readout, wind_mps: float, roll_limit_deg: float | None, add, speed_flown: bool) -> None:
+    """The items every autopilot shares: GPS, battery, clock, signing, the wind envelope for its roll
+    limit (ROLL_LIMIT_DEG / FW_R_LIM), and the circle against a loop in step with its traffic at a fixed
+    speed (``speed_flown``: the autopilot flies the commanded speed, as ArduPlane GUIDED; PX4 OFFBOARD
+    flies its trim)."""
     g = r.gps
     if g is None:
         add("GPS", FAIL, "no GPS_RAW_INT", "check the GPS")
@@ -272,6 +274,15 @@ def common_items(cfg, r: Readout, wind_mps: float, roll_limit_deg: float | None,
         add("SIGNING", PASS if r.signed_frames == r.frames else WARN,
             f"{r.signed_frames}/{r.frames} autopilot frames signed",
             "" if r.signed_frames == r.frames else "provision MAVLink 2 signing (SETUP_SIGNING) on the autopilot")
+    p = cfg.params
+    fixed = not speed_flown or p.coordination.strategy == "paper"
+    k = loop_resonance(p) if fixed else None
+    ratio = f"R_o / R_l = {p.circle.radius_m:g} / {p.r_l_m:.0f} m = {p.circle.radius_m / p.r_l_m:.2f}"
+    add("LOOP_RESONANCE", PASS if k is None else WARN,
+        ratio + (f", within 5 % of {k}: at a fixed speed a loop at the Decision Point lasts 1/{k} of the circle's "
+                 "period, and a UAV refused there can meet the same traffic at every return" if k is not None else
+                 ("" if fixed else " (fast, its speed flown: rule 3 times its loops)")),
+        "" if k is None else f"set mission.radius_m at least 5 % from 1-4 R_l, e.g. {(k + 0.5) * p.r_l_m:.0f} m")
     if roll_limit_deg is not None:
         e = envelope(cfg.params, wind_mps, roll_limit_deg)
         margin = e["max_wind_mps"] - wind_mps
