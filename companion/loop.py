@@ -208,8 +208,7 @@ class Companion(TickMixin):
             self.phase = Phase.STANDBY
             self.say("ready" if self.ap.kind == "ardupilot" else f"ready ({x.firmware})")
             self.speed_flown = x.speed_commandable
-            fixed = not x.speed_commandable or self.cfg.params.coordination.strategy == "paper"
-            k = loop_resonance(self.cfg.params) if fixed else None
+            k = loop_resonance(self.cfg.params, speed_flown=x.speed_commandable)
             if k is not None:
                 self.logs.decision(self.t_ap, "warning", None, f"R_o / R_l = {k} at a fixed speed (the paper's law, or an "
                                    f"autopilot that flies its trim): a loop at the Decision Point lasts 1/{k} of the "

@@ -39,8 +39,8 @@ def run(args) -> int:
                           f"({a.v_min_mps:g}..{a.v_max_mps:g}), got {fixed:g}", "give the autopilot's trim airspeed")
     for w in check_starts(scenario):
         sys.stderr.write(f"orbit simulate: warning: {w}\n")
-    k = loop_resonance(scenario.params)
-    if k is not None and (fixed is not None or scenario.params.coordination.strategy == "paper"):
+    k = loop_resonance(scenario.params, speed_flown=fixed is None)
+    if k is not None:
         sys.stderr.write(f"orbit simulate: warning: R_o / R_l = {k} at a fixed speed: a UAV refused at its "
                          "Decision Point can loop in step with the traffic on the circle (README)\n")
     out = out_dir(args.out, "--out")

@@ -276,7 +276,7 @@ def common_items(cfg, r: Readout, wind_mps: float, roll_limit_deg: float | None,
             "" if r.signed_frames == r.frames else "provision MAVLink 2 signing (SETUP_SIGNING) on the autopilot")
     p = cfg.params
     fixed = not speed_flown or p.coordination.strategy == "paper"
-    k = loop_resonance(p) if fixed else None
+    k = loop_resonance(p, speed_flown=speed_flown)
     ratio = f"R_o / R_l = {p.circle.radius_m:g} / {p.r_l_m:.0f} m = {p.circle.radius_m / p.r_l_m:.2f}"
     add("LOOP_RESONANCE", PASS if k is None else WARN,
         ratio + (f", within 5 % of {k}: at a fixed speed a loop at the Decision Point lasts 1/{k} of the circle's "

@@ -350,15 +350,18 @@ class LawParams:
         }
 
 
-def loop_resonance(params: LawParams, tolerance: float = 0.05, k_max: int = 4) -> int | None:
-    """``k`` when ``R_o / R_l`` is within ``tolerance`` (relative) of a whole number ``k <= k_max``, else
-    None. At a fixed speed (the paper's law; an autopilot that flies its trim whatever the law asks, as
-    PX4's fixed-wing OFFBOARD) a loop of ``R_l`` then lasts ``1/k`` of the circle's period, so a UAV
-    refused at its Decision Point meets the traffic on the circle at the same ``k`` points of it loop
-    after loop, and can be refused at each of them for ever. With 3 UAVs and starts perturbed
-    (tests/test_px4_scenario.py): at ``2 R_l`` 136 of 1,000 in ``paper`` and 21 in ``fast`` (none with
-    fast's speeds flown), at ``1.05 R_l`` 48 of 300 in ``paper``; none at 1.9, 2.1, 3 and 4 ``R_l``. The
-    more UAVs on the circle, the more of a larger ``k``'s points they can hold."""
+def loop_resonance(params: LawParams, speed_flown: bool = False, tolerance: float = 0.05, k_max: int = 4) -> int | None:
+    """``k`` when the UAVs fly a fixed speed and ``R_o / R_l`` is within ``tolerance`` (relative) of a whole
+    number ``k <= k_max``, else None. The speed is fixed under the paper's law (``v_c`` everywhere) and,
+    for either strategy, where the autopilot does not fly the commanded speed (``speed_flown`` False:
+    PX4's fixed-wing OFFBOARD flies its trim). A loop of ``R_l`` then lasts ``1/k`` of the circle's
+    period, so a UAV refused at its Decision Point meets the traffic on the circle at the same ``k``
+    points of it loop after loop, and can be refused at each of them for ever. With 3 UAVs and starts
+    perturbed (tests/test_px4_scenario.py): at ``2 R_l`` 136 of 1,000 in ``paper`` and 21 in ``fast``
+    (none with fast's speeds flown), at ``1.05 R_l`` 48 of 300 in ``paper``; none at 1.9, 2.1, 3 and 4
+    ``R_l``. The more UAVs on the circle, the more of a larger ``k``'s points they can hold."""
+    if speed_flown and params.coordination.strategy != "paper":
+        return None
     ratio = params.circle.radius_m / params.r_l_m
     k = round(ratio)
     return k if 1 <= k <= k_max and abs(ratio - k) <= tolerance * k else None
